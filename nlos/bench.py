@@ -74,7 +74,7 @@ class BenchConfig:
 QUICK_BENCH = BenchConfig()
 FULL_BENCH = BenchConfig(
     scenarios=None,
-    train=dataclasses.replace(TrainConfig(), epochs=4, train_frame_stride=2, eval_frame_stride=2),
+    train=dataclasses.replace(TrainConfig(), epochs=4, train_frame_stride=4, eval_frame_stride=2),
     baseline_epochs=3,
     baseline_frame_stride=4,
     ablation_epochs=2,

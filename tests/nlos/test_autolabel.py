@@ -1,0 +1,81 @@
+"""The LiDAR-based labeller on a hand-built T-junction: each rule gives the expected class."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nlos.autolabel import AutolabelConfig, extract_walls, is_nlos, label_frame, segment_distance
+
+# radar at the origin looking along +x: side walls y = +/-2.75 up to x = 3, frontal wall x = 6
+WALLS = np.array([[-10.0, 2.75, 3.0, 2.75], [-10.0, -2.75, 3.0, -2.75], [6.0, -10.0, 6.0, 10.0]])
+
+
+def test_each_rule_gives_its_class():
+    ped_los = np.array([3.0, -1.0])
+    ped_hidden = np.array([4.5, 5.0])  # behind the left wall's end, seen only through the frontal wall
+    xy = np.array([
+        [6.0, 0.5],      # on the frontal wall, first wall on its ray: 1st-bounce surface
+        [2.0, 2.75],     # on the left wall: 1st-bounce surface
+        [10.0, 2.75],    # behind the frontal wall; mirrored to (2, 2.75) on the left wall: 3rd surface
+        [9.0, 0.0],      # behind the frontal wall; mirrored to (3, 0), near no wall: none
+        [3.05, -1.0],    # on the visible pedestrian: 1st bounce
+        [7.5, 5.0],      # the hidden pedestrian's mirror image across x = 6: 3rd bounce
+        [1.0, 0.5],      # static, near nothing: none
+    ])
+    doppler = np.array([0.0, 0.0, 0.0, 0.0, 1.2, 0.9, 0.0])
+    labels = label_frame(xy, doppler, np.zeros(2), WALLS, np.array([ped_los, ped_hidden]))
+    assert labels.tolist() == [4, 4, 5, 0, 1, 3, 0]
+    assert is_nlos(np.array([ped_los, ped_hidden]), WALLS).tolist() == [False, True]
+
+
+def test_a_surface_point_hidden_behind_another_wall_is_not_labelled():
+    # a point near the frontal wall but seen through the left wall: occluded, so not 1st surface
+    xy = np.array([[5.9, 3.2]])
+    walls = np.vstack([WALLS, [[4.0, 2.0, 4.0, 5.0]]])  # a wall between the radar and the point
+    assert label_frame(xy, np.zeros(1), np.zeros(2), walls, np.zeros((0, 2)))[0] != 4
+
+
+def test_second_bounce_appears_beyond_the_pedestrian():
+    # a pedestrian in front of the left wall: radar -> wall -> pedestrian -> radar returns at half
+    # the sum of the direct and the reflected path, along the direct direction
+    ped = np.array([2.0, 1.5])
+    direct = np.linalg.norm(ped)
+    image = np.array([0.0, 5.5])  # the radar mirrored across y = 2.75
+    via = np.linalg.norm(ped - image)
+    apparent = ped / direct * (direct + via) / 2
+    labels = label_frame(apparent[None], np.array([1.0]), np.zeros(2), WALLS, ped[None])
+    assert labels[0] == 2
+
+
+def test_moving_points_are_not_surfaces():
+    xy = np.array([[6.0, 0.5]])
+    assert label_frame(xy, np.array([2.0]), np.zeros(2), WALLS, np.zeros((0, 2)))[0] == 0
+    # with the ego moving at 3 m/s the same static wall point has Doppler 3 cos(az)
+    v = np.array([3.0, 0.0])
+    dop = np.array([3.0 * 6.0 / np.hypot(6.0, 0.5)])
+    assert label_frame(xy, dop, v, WALLS, np.zeros((0, 2)))[0] == 4
+
+
+def test_walls_are_extracted_from_lidar_lines_and_a_corner():
+    rng = np.random.default_rng(0)
+    # an L-shaped corner (two walls) and a separate straight wall, 5 cm noise, several heights
+    a = np.column_stack([np.linspace(0, 8, 200), np.full(200, 3.0)])
+    b = np.column_stack([np.full(150, 8.0), np.linspace(3, 9, 150)])
+    c = np.column_stack([np.linspace(-5, 5, 200), np.full(200, -4.0)])
+    xy = np.vstack([a, b, c]) + 0.02 * rng.standard_normal((550, 2))
+    lidar = np.column_stack([xy, rng.uniform(-0.2, 1.0, len(xy))])
+    walls = extract_walls(lidar, AutolabelConfig())
+    assert len(walls) == 3
+    # every true wall has an extracted segment along it
+    for seg in ([0, 3, 8, 3], [8, 3, 8, 9], [-5, -4, 5, -4]):
+        ends = np.array(seg, dtype=float).reshape(2, 2)
+        d = segment_distance(ends, walls).min(axis=1)
+        assert np.all(d < 0.15), (seg, d)
+    # points above the lidar height window are ignored
+    assert len(extract_walls(np.column_stack([xy, np.full(len(xy), 3.0)]))) == 0
+
+
+def test_segment_distance_by_hand():
+    d = segment_distance(np.array([[0.0, 1.0], [5.0, 0.0], [-3.0, 4.0]]), np.array([[0.0, 0.0, 4.0, 0.0]]))
+    assert d[:, 0] == pytest.approx([1.0, 1.0, 5.0])
