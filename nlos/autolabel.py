@@ -23,12 +23,15 @@ import numpy as np
 from sklearn.cluster import DBSCAN
 from sklearn.linear_model import RANSACRegressor
 
-from sim.geometry import crosses_any, first_crossing, mirror
+from sim.geometry import crosses_any, first_crossing, mirror, to_local
 from sim.raytrace import Tracer
 from sim.scene import SceneSpec, WallSpec, build_scene
 from sim.schema import spec
 
-__all__ = ["AutolabelConfig", "extract_walls", "segment_distance", "label_frame", "is_nlos"]
+from .datasets.base import Sequence
+from .labels import radar_poses, radar_velocity
+
+__all__ = ["AutolabelConfig", "extract_walls", "segment_distance", "label_frame", "label_sequence", "is_nlos"]
 
 
 @dataclass(frozen=True)
@@ -37,8 +40,9 @@ class AutolabelConfig:
 
     surface_distance: float = spec(0.5, gt=0.0)
     lidar_height: tuple[float, float] = (-0.3, 1.5)
+    voxel: float = spec(0.05, gt=0.0)
     wall_eps: float = spec(0.5, gt=0.0)
-    wall_min_points: int = spec(15, min=2)
+    wall_min_points: int = spec(8, min=2)
     ransac_threshold: float = spec(0.1, gt=0.0)
     max_lines: int = spec(3, min=1)
     min_wall_length: float = spec(1.0, gt=0.0)
@@ -49,13 +53,17 @@ class AutolabelConfig:
 
 
 def extract_walls(lidar: np.ndarray, cfg: AutolabelConfig = AutolabelConfig()) -> np.ndarray:
-    """Reflector segments (r, 4) from lidar points (m, 3): DBSCAN clusters, RANSAC lines.
+    """Reflector segments (r, 4) from lidar points (m, 3, radar frame): DBSCAN clusters, RANSAC lines.
 
-    Each cluster gives up to ``max_lines`` lines (a corner gives two); a line's segment spans the
-    extent of its inliers.
+    Points between ``lidar_height`` (m above the radar: walls, not the ground) are thinned to one
+    per ``voxel`` cell of the ground plane, since a wall's channels stack on the same line and
+    would only slow the clustering; ``wall_min_points`` counts cells. Each cluster gives up to
+    ``max_lines`` lines (a corner gives two); a line's segment spans the extent of its inliers.
     """
     z = lidar[:, 2]
     xy = lidar[(z >= cfg.lidar_height[0]) & (z <= cfg.lidar_height[1]), :2]
+    cells = np.unique(np.floor(xy / cfg.voxel).astype(np.int64), axis=0)
+    xy = (cells + 0.5) * cfg.voxel
     if len(xy) < cfg.wall_min_points:
         return np.zeros((0, 4))
     lab = DBSCAN(eps=cfg.wall_eps, min_samples=cfg.wall_min_points // 3 + 1).fit_predict(xy)
@@ -178,3 +186,28 @@ def label_frame(
         dm[np.arange(len(idx)), wall] = np.inf  # the mirror's own wall does not count
         labels[idx[dm.min(axis=1) <= cfg.surface_distance]] = 5
     return labels
+
+
+def label_sequence(seq: Sequence, cfg: AutolabelConfig = AutolabelConfig()) -> tuple[np.ndarray, np.ndarray]:
+    """Labels (N,) of every radar point of a sequence and a mask (N,) of the labelled ones.
+
+    Frames with a lidar scan get walls from that scan and are labelled; the others keep -1. The
+    radar's velocity comes from the ego poses (``seq.pose`` where known, else the odometry);
+    pedestrian annotations (world) move into the radar frame with the same poses.
+    """
+    if seq.lidar_offsets is None or seq.lidar_points is None:
+        raise ValueError(f"{seq.name}: the sequence has no lidar scans to label from")
+    labels = np.full(len(seq.points), -1, dtype=np.int64)
+    ego = seq.pose if seq.pose is not None else seq.odometry
+    poses = radar_poses(ego, seq.radar_mount) if ego is not None else np.zeros((seq.n_frames, 3))
+    dt = float(np.median(np.diff(seq.time))) if seq.n_frames > 1 else 0.1
+    for k in np.nonzero(np.diff(seq.lidar_offsets) > 0)[0]:
+        sl = seq.frame(k)
+        walls = extract_walls(seq.lidar_points[seq.lidar_offsets[k]:seq.lidar_offsets[k + 1]], cfg)
+        peds = np.zeros((0, 2))
+        if seq.ped_position is not None:
+            world = seq.ped_position[k].astype(np.float64)
+            peds = to_local(world[np.isfinite(world).all(axis=1)], poses[k, :2], poses[k, 2])
+        pts = seq.points[sl].astype(np.float64)
+        labels[sl] = label_frame(pts[:, :2], pts[:, 2], radar_velocity(poses, int(k), dt), walls, peds, cfg)
+    return labels, labels >= 0

@@ -22,7 +22,6 @@ from typing import Callable
 import numpy as np
 import torch
 
-from sim.dataset import read_manifest, read_scenario
 from sim.generate import GenerationConfig, generate
 from sim.scenario import split_plan
 from sim.scene import load_scene
@@ -33,7 +32,7 @@ from .baselines.park import ParkConfig, park
 from .baselines.scheiner import ScheinerConfig, scheiner
 from .data import FrameDataset, camera_rays, collate
 from .datasets import Sequence, open_dataset
-from .labels import radar_poses
+from .labels import radar_poses, radar_velocity
 from .metrics import LocalizationScore, early_detection, reflector_errors
 from .model import FusionModel
 from .train import HELD_OUT, QUICK, TrainConfig, ablation_configs, load_run, train, uses_camera
@@ -137,18 +136,6 @@ def _walls_in_radar(seq: Sequence, pose: np.ndarray) -> tuple[np.ndarray, np.nda
     return walls, np.column_stack([c * n[:, 0] + s * n[:, 1], -s * n[:, 0] + c * n[:, 1]])
 
 
-def _radar_velocity(poses: np.ndarray, k: int, dt: float) -> np.ndarray:
-    """Radar velocity (2,) in its own frame from odometry poses (backward difference)."""
-    j = max(k - 1, 0)
-    if j == k:
-        j, k = k, min(k + 1, len(poses) - 1)
-    if j == k:
-        return np.zeros(2)
-    v = (poses[k, :2] - poses[j, :2]) / ((k - j) * dt)
-    c, s = math.cos(poses[k, 2]), math.sin(poses[k, 2])
-    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]])
-
-
 @dataclass
 class _Frame:
     """What the figures need of one localized frame."""
@@ -195,7 +182,7 @@ def localize(model: FusionModel, cfg: TrainConfig, sequences: list[Sequence], be
         pose = seq.extra["radar_pose"][k]
         walls, normals = _walls_in_radar(seq, pose)
         odo_poses = radar_poses(seq.odometry, seq.radar_mount)
-        v = _radar_velocity(odo_poses, k, float(np.median(np.diff(seq.time))) if seq.n_frames > 1 else 0.1)
+        v = radar_velocity(odo_poses, k, float(np.median(np.diff(seq.time))) if seq.n_frames > 1 else 0.1)
         if si not in rays_cache:
             rays_cache[si] = camera_rays(seq, 4) if seq.images is not None else None
         results = {
@@ -333,15 +320,8 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
                    progress=lambda it, total: wrap(it, total=total, desc="generate"))
     stages["generate_s"] = time.perf_counter() - t0
     log(f"data: {data} ({gen.scenarios} scenarios, {gen.generated} generated, {gen.frames} frames)")
-    manifest = read_manifest(data)
-
-    def files():
-        for entry in manifest["scenarios"]:
-            with read_scenario(data / entry["file"], check=False) as f:
-                yield f
-
-    quality = realism_report(files())
     sequences = open_dataset(data)
+    quality = realism_report(seq.recording() for seq in sequences)
     held = [s for s in sequences if s.split in HELD_OUT]
 
     def fit(name: str, tcfg: TrainConfig) -> tuple[torch.nn.Module, TrainConfig, dict]:

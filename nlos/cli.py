@@ -176,22 +176,17 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
 
 def _cmd_stats(args: argparse.Namespace) -> int:
-    from sim.dataset import read_manifest, read_scenario
     from sim.stats import PAPER, realism_report
 
-    manifest = read_manifest(args.data)
+    from .datasets import open_dataset
 
-    def files():
-        for entry in manifest["scenarios"]:
-            with read_scenario(Path(args.data) / entry["file"], check=False) as f:
-                yield f
-
-    report = realism_report(files())
+    report = realism_report(seq.recording() for seq in open_dataset(args.data))
     if args.json:
         print(json.dumps(report))
         return 0
     names = ["none", "1st bounce", "2nd bounce", "3rd bounce", "1st bounce surface", "3rd bounce surface"]
-    print(f"{args.data}: {report['scenarios']} scenarios, {report['frames']} frames, {report['points']} points")
+    unlabelled = f" (and {report['unlabelled_points']} unlabelled)" if report["unlabelled_points"] else ""
+    print(f"{args.data}: {report['scenarios']} sequences, {report['frames']} frames, {report['points']} labelled points{unlabelled}")
     print(f"{'figure':<34}{'this dataset':>14}{'paper (real)':>14}")
     print(f"{'points per frame':<34}{report['points_per_frame']:>14.1f}{PAPER['points_per_frame']:>14.1f}")
     for i, name in enumerate(names):
@@ -337,7 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_generate)
 
     p = sub.add_parser("train", help="train the fusion model")
-    p.add_argument("--data", required=True, help="dataset directory or spec")
+    p.add_argument("--data", required=True, help="dataset directory or spec (synthetic:, ghost:, radarscenes:, rosbag:)")
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument("--config", help="training configuration (TOML), over the defaults or --quick")
     p.add_argument("--quick", action="store_true", help="the small configuration that trains in minutes")
@@ -345,7 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="score a trained run: points and surface, ego-static and ego-dynamic")
     p.add_argument("--run", required=True)
-    p.add_argument("--data", required=True)
+    p.add_argument("--data", required=True, help="dataset directory or spec (synthetic:, ghost:, radarscenes:, rosbag:)")
     p.add_argument("--all", action="store_true", help="every scenario, not only the held-out ones")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_evaluate)
@@ -367,7 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("stats", help="the realism report of a dataset beside the paper's figures")
-    p.add_argument("data", help="dataset directory")
+    p.add_argument("data", help="dataset directory or spec (synthetic:, ghost:, radarscenes:, rosbag:)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_stats)
     return parser

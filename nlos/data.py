@@ -85,9 +85,17 @@ class FrameDataset(Dataset):
     def __init__(self, sequences: list[Sequence], config: DataConfig, use_camera: bool = True, frame_stride: int = 1):
         self.sequences = sequences
         self.config = config
-        self.use_camera = use_camera and all(s.images is not None for s in sequences)
+        if use_camera:
+            blind = [s.name for s in sequences if s.images is None or s.camera is None or s.cam_to_radar is None]
+            if blind:
+                raise ValueError(f"{', '.join(blind[:3])}{' ...' if len(blind) > 3 else ''}: no calibrated camera images "
+                                 "for a camera model; use the radar-only variant "
+                                 "([model] use_camera = false, query = key = value = \"radar\")")
+        self.use_camera = use_camera
         self.index = [(si, k) for si, s in enumerate(sequences) for k in range(0, s.n_frames, frame_stride)]
-        self._poses = [radar_poses(s.odometry, s.radar_mount) for s in sequences]
+        # without odometry the ego is taken as standing still: past frames are accumulated as they are
+        self._poses = [radar_poses(s.odometry, s.radar_mount) if s.odometry is not None else np.zeros((s.n_frames, 3))
+                       for s in sequences]
         self._surface: dict[tuple[int, int], np.ndarray] = {}
         self._rays: dict[int, np.ndarray] = {}
 
@@ -150,7 +158,8 @@ class FrameDataset(Dataset):
         if self.use_camera:
             img = _resize_nearest(seq.images[k], cfg.image_scale)
             sample["image"] = torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))).float() / 255.0
-            sample["semantic"] = torch.from_numpy(_resize_nearest(seq.semantic[k], cfg.image_scale).astype(np.int64))
+            if seq.semantic is not None:
+                sample["semantic"] = torch.from_numpy(_resize_nearest(seq.semantic[k], cfg.image_scale).astype(np.int64))
             sample["rays"] = torch.from_numpy(self._camera_rays(si))
             sample["camera_origin"] = torch.from_numpy(seq.cam_to_radar[:3, 3].astype(np.float32))
         return sample
@@ -182,7 +191,7 @@ def collate(samples: list[dict]) -> dict:
         "ego": [s["ego"] for s in samples],
         "frame": [(s["sequence"], s["frame"]) for s in samples],
     }
-    if "image" in samples[0]:
-        for key in ("image", "semantic", "rays", "camera_origin"):
+    for key in ("image", "semantic", "rays", "camera_origin"):
+        if all(key in s for s in samples):
             out[key] = torch.stack([s[key] for s in samples])
     return out

@@ -11,7 +11,7 @@ from scipy.spatial import cKDTree
 
 from .bev import BevConfig
 
-__all__ = ["radar_poses", "compensate", "local_tangents", "splat_surface"]
+__all__ = ["radar_poses", "radar_velocity", "compensate", "local_tangents", "splat_surface"]
 
 
 def radar_poses(ego_poses: np.ndarray, mount: np.ndarray) -> np.ndarray:
@@ -20,6 +20,19 @@ def radar_poses(ego_poses: np.ndarray, mount: np.ndarray) -> np.ndarray:
     x = ego_poses[:, 0] + c * mount[0] - s * mount[1]
     y = ego_poses[:, 1] + s * mount[0] + c * mount[1]
     return np.column_stack([x, y, ego_poses[:, 2] + mount[2]])
+
+
+def radar_velocity(poses: np.ndarray, k: int, dt: float) -> np.ndarray:
+    """Radar velocity (2,) in its own frame at frame ``k`` from radar poses (F, 3), m/s (backward
+    difference; forward at the first frame, zero for a single frame)."""
+    j = max(k - 1, 0)
+    if j == k:
+        j, k = k, min(k + 1, len(poses) - 1)
+    if j == k:
+        return np.zeros(2)
+    v = (poses[k, :2] - poses[j, :2]) / ((k - j) * dt)
+    c, s = np.cos(poses[k, 2]), np.sin(poses[k, 2])
+    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]])
 
 
 def compensate(xy: np.ndarray, source: np.ndarray, target: np.ndarray) -> np.ndarray:

@@ -34,9 +34,10 @@ __all__ = ["TrainConfig", "QUICK", "ARCHITECTURES", "build_model", "uses_camera"
 #: Point classifiers ``train`` can fit: the fusion model and the learned baselines of paper Table 2.
 ARCHITECTURES = ("fusion", "pointnet2", "point_transformer")
 
-#: Splits of the paper's protocol: the model trains on ``train`` and is scored on the rest.
+#: Splits of the paper's protocol: the model trains on ``train`` and is scored on the rest
+#: (``test`` is the Radar Ghost Dataset's name for its evaluation split).
 TRAIN_SPLITS = ("train",)
-HELD_OUT = ("val", "eval")
+HELD_OUT = ("val", "eval", "test")
 
 
 @dataclass(frozen=True)
@@ -132,7 +133,8 @@ def losses(out, batch: dict, cfg: TrainConfig, weights: torch.Tensor | None) -> 
         surf = F.binary_cross_entropy_with_logits(out.surface_logits, batch["surface"])
         total = total + cfg.surface_weight * surf
         terms["surface"] = surf
-    if out.semantic_logits is not None and cfg.aux_loss:
+    # real recordings have no semantic maps: the auxiliary loss needs them
+    if out.semantic_logits is not None and cfg.aux_loss and "semantic" in batch:
         sem_logits = F.interpolate(out.semantic_logits, size=batch["semantic"].shape[-2:], mode="bilinear", align_corners=False)
         sem = F.cross_entropy(sem_logits, batch["semantic"])
         total = total + cfg.semantic_weight * sem

@@ -18,13 +18,14 @@ Definitions (also in ``docs/dataset.md``):
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Iterable
 
 import numpy as np
 
-from .geometry import crosses_any
+from .geometry import crosses_any, to_world
 
-__all__ = ["PAPER", "BIN", "surface_metrics", "realism_report"]
+__all__ = ["PAPER", "BIN", "Recording", "surface_metrics", "realism_report"]
 
 #: The paper's real-data figures (supp. Tables 3 and 5; 2,853,228 points over 12,539 frames).
 PAPER = {
@@ -58,7 +59,7 @@ def surface_metrics(
     """Per-frame surface coverage and concentration of one scenario.
 
     Args:
-        reflectors: (r, 4) segments, normals (r, 2), world. radar_pose: (F, 4) ``[x, y, z, yaw]``.
+        reflectors: (r, 4) segments, normals (r, 2), world. radar_pose: (F, 3) ``[x, y, yaw]``.
         surface_xy: per frame, the world positions (k, 2) of the 1st-bounce-surface points.
     Returns:
         coverage per frame with observable bins; concentration per frame with assigned points.
@@ -72,7 +73,7 @@ def surface_metrics(
         if last_pose is None or not np.allclose(pose, last_pose):
             rel = centre - pose[:2]
             dist = np.linalg.norm(rel, axis=1)
-            az = np.angle(np.exp(1j * (np.arctan2(rel[:, 1], rel[:, 0]) - pose[3])))
+            az = np.angle(np.exp(1j * (np.arctan2(rel[:, 1], rel[:, 0]) - pose[2])))
             facing = np.sum(normal * -rel, axis=1) > 0
             cand = np.nonzero(facing & (dist < max_range) & (np.abs(az) <= fov))[0]
             blocked = crosses_any(np.broadcast_to(pose[:2], (len(cand), 2)), probe[cand], reflectors[:, :2], reflectors[:, 2:])
@@ -93,35 +94,56 @@ def surface_metrics(
     return coverage, concentration
 
 
-def realism_report(scenarios: Iterable) -> dict:
-    """The report over opened scenario files (:class:`sim.dataset.ScenarioFile`)."""
+@dataclass(frozen=True)
+class Recording:
+    """What the report needs of one recording.
+
+    ``labels`` (N,) class ids, -1 unknown (counted apart, in no share); ``offsets`` (F + 1,);
+    ``xy`` (N, 2) points in the radar frame (m); ``radar_pose`` (F, 3) ``[x, y, yaw]`` world;
+    ``reflectors`` (r, 4) and ``reflector_normal`` (r, 2) world, or None where the walls are
+    unknown (no surface figures); ``ego`` ``"static"``/``"dynamic"`` or None (in the totals only).
+    """
+
+    ego: str | None
+    labels: np.ndarray
+    offsets: np.ndarray
+    xy: np.ndarray
+    radar_pose: np.ndarray
+    reflectors: np.ndarray | None
+    reflector_normal: np.ndarray | None
+    max_range: float
+    fov_deg: float
+
+
+def realism_report(recordings: Iterable[Recording]) -> dict:
+    """The report over recordings; per-ego figures are NaN where a condition has no frames."""
     counts = {"static": np.zeros(6), "dynamic": np.zeros(6)}
     frames = {"static": 0, "dynamic": 0}
     cov = {"static": [], "dynamic": []}
     conc = {"static": [], "dynamic": []}
-    n_scen = 0
-    for f in scenarios:
-        ego = f.meta["ego"]
+    total, n_frames, n_scen, unknown = np.zeros(6), 0, 0, 0
+    for r in recordings:
         n_scen += 1
-        label = f["radar_label"]
-        off = f["radar_offsets"]
-        counts[ego] += np.bincount(label, minlength=6)[:6]
-        frames[ego] += f.n_frames
-        pose = f["radar_pose"]
-        pts = f["radar_points"]
-        c, s = np.cos(pose[:, 3]), np.sin(pose[:, 3])
+        known = r.labels >= 0
+        c = np.bincount(r.labels[known], minlength=6)[:6]
+        unknown += int((~known).sum())
+        total += c
+        n = len(r.offsets) - 1
+        n_frames += n
+        if r.ego not in counts:
+            continue
+        counts[r.ego] += c
+        frames[r.ego] += n
+        if r.reflectors is None or r.reflector_normal is None:
+            continue
         surf = []
-        for k in range(f.n_frames):
-            sl = slice(off[k], off[k + 1])
-            m = label[sl] == 4
-            x, y = pts[sl, 0][m].astype(float), pts[sl, 1][m].astype(float)
-            surf.append(np.column_stack([pose[k, 0] + c[k] * x - s[k] * y, pose[k, 1] + s[k] * x + c[k] * y]))
-        radar = f.meta["radar"]
-        cv, cc = surface_metrics(f["reflectors"], f["reflector_normal"], pose, surf, radar["max_range"], radar["fov_deg"])
-        cov[ego] += cv
-        conc[ego] += cc
-    total = counts["static"] + counts["dynamic"]
-    n_frames = frames["static"] + frames["dynamic"]
+        for k in range(n):
+            sl = slice(r.offsets[k], r.offsets[k + 1])
+            xy = r.xy[sl][r.labels[sl] == 4].astype(float)
+            surf.append(to_world(xy, r.radar_pose[k, :2], r.radar_pose[k, 2]))
+        cv, cc = surface_metrics(r.reflectors, r.reflector_normal, r.radar_pose, surf, r.max_range, r.fov_deg)
+        cov[r.ego] += cv
+        conc[r.ego] += cc
 
     def mean(v):
         return float(np.mean(v)) if len(v) else float("nan")
@@ -133,7 +155,8 @@ def realism_report(scenarios: Iterable) -> dict:
         "scenarios": n_scen,
         "frames": n_frames,
         "points": int(total.sum()),
-        "points_per_frame": float(total.sum() / n_frames) if n_frames else float("nan"),
+        "unlabelled_points": unknown,
+        "points_per_frame": float((total.sum() + unknown) / n_frames) if n_frames else float("nan"),
         "points_per_frame_by_ego": {e: float(counts[e].sum() / frames[e]) if frames[e] else float("nan") for e in counts},
         "class_share": {str(i): float(total[i] / total.sum()) if total.sum() else float("nan") for i in range(6)},
         "clutter_ratio": {e: ratio(counts[e]) for e in counts},

@@ -1,25 +1,74 @@
 """Radar sequences from any source behind one interface.
 
 ``open_dataset(spec)`` returns a list of :class:`Sequence`: in-memory arrays of one recording
-(a simulated scenario, a real drive). ``spec`` is ``synthetic:PATH`` or a plain path (a directory
-made by ``nlos generate``).
+(a simulated scenario, a real drive). ``spec`` is ``KIND:PATH`` with KIND one of :data:`KINDS`
+(``synthetic``: a directory made by ``nlos generate``; ``ghost``: Radar Ghost Dataset h5 files;
+``radarscenes``: RadarScenes sequences; ``rosbag``: ROS1 ``.bag`` files or ROS2 bag folders), or a
+plain path (synthetic).
+
+Recordings that come without a split name (RadarScenes, ROS bags) are split deterministically so
+that training and held-out scoring work on them too: in name order every fifth is ``val``, the
+others ``train``.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from .base import Sequence
 
-__all__ = ["Sequence", "open_dataset"]
+__all__ = ["Sequence", "open_dataset", "parse_spec", "KINDS"]
+
+KINDS = ("synthetic", "ghost", "radarscenes", "rosbag")
 
 
-def open_dataset(spec: str | Path, splits: tuple[str, ...] | None = None) -> list[Sequence]:
-    """Open a dataset by spec; ``splits`` keeps only sequences of those split names."""
+def parse_spec(spec: str | Path) -> tuple[str, Path]:
+    """``(kind, path)`` of a dataset spec; an existing path or one without a known kind is synthetic."""
     text = str(spec)
-    kind, _, path = text.partition(":") if ":" in text and not Path(text).exists() else ("synthetic", "", text)
-    if kind != "synthetic":
-        raise ValueError(f"{text}: unknown dataset kind {kind!r}; expected 'synthetic:PATH' or a plain path")
+    kind, sep, rest = text.partition(":")
+    if not sep or Path(text).exists():
+        return "synthetic", Path(text)
+    if kind not in KINDS:
+        raise ValueError(f"{text}: unknown dataset kind {kind!r}; expected one of {', '.join(k + ':PATH' for k in KINDS)} "
+                         "or a plain path")
+    return kind, Path(rest)
+
+
+def _read(kind: str, path: Path, config: Any) -> list[Sequence]:
+    if kind == "ghost":
+        from .ghost import read_ghost
+
+        return read_ghost(path, config)
+    if kind == "radarscenes":
+        from .radarscenes import read_radarscenes
+
+        return read_radarscenes(path, config)
+    if kind == "rosbag":
+        from .rosbag import RosbagConfig, read_rosbag
+
+        return read_rosbag(path, config or RosbagConfig())
     from .synthetic import read_synthetic
 
-    return read_synthetic(path, splits)
+    return read_synthetic(path)
+
+
+def open_dataset(spec: str | Path, splits: tuple[str, ...] | None = None, config: Any = None) -> list[Sequence]:
+    """Open a dataset by spec; ``splits`` keeps only sequences of those split names.
+
+    ``config``: the reader's configuration (``GhostConfig``, ``RadarScenesConfig``,
+    ``RosbagConfig``); None takes its defaults. Raises :class:`sim.dataset.DatasetError` when no
+    sequence is left.
+    """
+    from sim.dataset import DatasetError
+
+    kind, path = parse_spec(spec)
+    sequences = _read(kind, path, config)
+    unsplit = sorted((s for s in sequences if s.split is None), key=lambda s: s.name)
+    for i, s in enumerate(unsplit):
+        s.split = "val" if i % 5 == 4 else "train"
+    if splits is not None:
+        sequences = [s for s in sequences if s.split in splits]
+    if not sequences:
+        raise DatasetError(f"{spec}: no sequences{' in splits ' + ', '.join(splits) if splits else ''}")
+    return sequences

@@ -6,6 +6,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sim.stats import Recording
+
+from ..labels import radar_poses
+
 __all__ = ["Sequence"]
 
 
@@ -63,3 +67,18 @@ class Sequence:
     def frame(self, k: int) -> slice:
         """Rows of frame ``k`` in the per-point arrays."""
         return slice(int(self.offsets[k]), int(self.offsets[k + 1]))
+
+    def radar_trajectory(self) -> np.ndarray:
+        """Radar poses (F, 3) ``[x, y, yaw]`` in the world: exact where the source knows them,
+        else from the ego pose or odometry and the mount, else the origin (no ego motion known)."""
+        if "radar_pose" in self.extra:
+            return np.asarray(self.extra["radar_pose"], dtype=np.float64)[:, [0, 1, 3]]
+        ego = self.pose if self.pose is not None else self.odometry
+        return radar_poses(ego, self.radar_mount) if ego is not None else np.zeros((self.n_frames, 3))
+
+    def recording(self) -> Recording:
+        """The sequence as the realism report reads it (:func:`sim.stats.realism_report`)."""
+        radar = self.extra.get("radar", {})
+        return Recording(self.ego, self.labels, self.offsets, self.points[:, :2], self.radar_trajectory(),
+                         self.reflectors, self.extra.get("reflector_normal"),
+                         float(radar.get("max_range", np.inf)), float(radar.get("fov_deg", 180.0)))

@@ -21,6 +21,22 @@ def _pose_matrix(x: float, y: float, z: float, yaw: float) -> np.ndarray:
     return m
 
 
+def _lidar_in_radar_frame(f, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lidar scans moved into the radar frame of their radar frame; frames without a scan are empty."""
+    frames, offsets, points = f["lidar_frame"], f["lidar_offsets"], f["lidar_points"].astype(np.float64)
+    extrinsics, radar_pose = f["lidar_extrinsics"].astype(np.float64), f["radar_pose"]
+    counts = np.zeros(n_frames, dtype=np.int64)
+    counts[frames] = np.diff(offsets)
+    moved = np.empty_like(points)
+    for j, k in enumerate(frames):
+        rp = radar_pose[k]
+        lidar_to_radar = np.linalg.inv(_pose_matrix(rp[0], rp[1], rp[2], rp[3])) @ extrinsics[j]
+        rows = slice(offsets[j], offsets[j + 1])
+        moved[rows] = points[rows] @ lidar_to_radar[:3, :3].T + lidar_to_radar[:3, 3]
+    # scans are stored in frame order, so the moved rows are already in the ragged layout
+    return np.concatenate([[0], np.cumsum(counts)]), moved
+
+
 def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None) -> list[Sequence]:
     """Every scenario of a dataset directory (in manifest order), optionally only some splits."""
     path = Path(path)
@@ -50,7 +66,7 @@ def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None) -> l
                 ped_position=f["ped_position"],
                 ped_nlos=f["ped_nlos"],
                 reflectors=f["reflectors"],
-                extra={"radar_pose": f["radar_pose"], "radar_scatterer": f["radar_scatterer"],
+                extra={"radar": meta["radar"], "radar_pose": f["radar_pose"], "radar_scatterer": f["radar_scatterer"],
                        "radar_instance": f["radar_instance"], "reflector_normal": f["reflector_normal"],
                        "ped_velocity": f["ped_velocity"]},
             )
@@ -62,6 +78,8 @@ def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None) -> l
                 rp = f["radar_pose"][0]
                 world_radar = _pose_matrix(rp[0], rp[1], rp[2], rp[3])
                 seq.cam_to_radar = np.linalg.inv(world_radar) @ f["camera_extrinsics"][0].astype(np.float64)
+            if "lidar_frame" in f:
+                seq.lidar_offsets, seq.lidar_points = _lidar_in_radar_frame(f, len(seq.time))
         out.append(seq)
     if not out:
         raise DatasetError(f"{path}: no scenarios{' in splits ' + ', '.join(splits) if splits else ''}")

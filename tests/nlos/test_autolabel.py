@@ -79,3 +79,24 @@ def test_walls_are_extracted_from_lidar_lines_and_a_corner():
 def test_segment_distance_by_hand():
     d = segment_distance(np.array([[0.0, 1.0], [5.0, 0.0], [-3.0, 4.0]]), np.array([[0.0, 0.0, 4.0, 0.0]]))
     assert d[:, 0] == pytest.approx([1.0, 1.0, 5.0])
+
+
+def test_label_sequence_labels_the_frames_with_a_scan():
+    from nlos.autolabel import label_sequence
+    from nlos.datasets import Sequence
+
+    rng = np.random.default_rng(1)
+    # lidar points along each wall at several heights, radar frame
+    scan = np.vstack([np.column_stack([w[:2] + t[:, None] * (w[2:] - w[:2]), rng.uniform(0.0, 1.0, len(t))])
+                      for w in WALLS for t in [np.linspace(0, 1, 400)]])
+    xy = np.array([[6.0, 0.5], [2.0, 2.75], [3.05, -1.0]])
+    pts = np.column_stack([np.vstack([xy, xy]), np.r_[0.0, 0.0, 1.2, 0.0, 0.0, 1.2], np.zeros(6)])
+    seq = Sequence(name="hand", ego="static", split="train", layout="B1", time=np.array([0.0, 0.1]),
+                   offsets=np.array([0, 3, 6]), points=pts, labels=np.zeros(6, dtype=np.int64), odometry=None,
+                   pose=np.zeros((2, 3)), radar_mount=np.zeros(3), ped_position=np.array([[[3.0, -1.0]], [[3.0, -1.0]]]),
+                   lidar_offsets=np.array([0, len(scan), len(scan)]), lidar_points=scan)
+    labels, labelled = label_sequence(seq)
+    assert labels.tolist() == [4, 4, 1, -1, -1, -1]
+    assert labelled.tolist() == [True] * 3 + [False] * 3
+    with pytest.raises(ValueError, match="hand: the sequence has no lidar"):
+        label_sequence(Sequence(**{**seq.__dict__, "lidar_offsets": None, "lidar_points": None}))

@@ -2,18 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from sim.stats import PAPER, realism_report, surface_metrics
+from sim.stats import PAPER, Recording, realism_report, surface_metrics
 
 # a wall 2 m ahead of a radar at the origin looking along +x: x = 2, y from -6 to 6, facing the
 # radar; 24 bins of 0.5 m centred at y = -5.75, -5.25, ..., 5.75
 WALL = np.array([[2.0, -6.0, 2.0, 6.0]])
 WALL_N = np.array([[-1.0, 0.0]])
-POSE = np.array([0.0, 0.0, 0.6, 0.0])
+POSE = np.array([0.0, 0.0, 0.0])
 # max_range 5: |y| < sqrt(25 - 4) = 4.58; fov +/-60 deg: |y| <= 2 tan 60 = 3.46 (the tighter)
 OBSERVABLE_5M = [-3.25, -2.75, -2.25, -1.75, -1.25, -0.75, -0.25, 0.25, 0.75, 1.25, 1.75, 2.25, 2.75, 3.25]
 
@@ -82,7 +83,7 @@ def test_a_reflector_in_between_hides_bins():
 
 
 def test_frames_are_averaged_by_the_caller_and_poses_change():
-    turned = np.array([0.0, 0.0, 0.6, math.pi])  # looking away from the wall
+    turned = np.array([0.0, 0.0, math.pi])  # looking away from the wall
     poses = np.array([POSE, POSE, turned])
     pts = [np.array([[2.0, 0.25]]), np.zeros((0, 2)), np.array([[2.0, 0.25]])]
     cov, conc = surface_metrics(WALL, WALL_N, poses, pts, 5.0, 60.0)
@@ -94,7 +95,7 @@ def test_a_radar_turned_to_the_left():
     # a wall at y = 2 facing the radar, which looks along +y: the same 14 bins by symmetry
     refl = np.array([[-6.0, 2.0, 6.0, 2.0]])
     normals = np.array([[0.0, -1.0]])
-    pose = np.array([0.0, 0.0, 0.6, math.pi / 2])
+    pose = np.array([0.0, 0.0, math.pi / 2])
     cov, conc = _one(refl, normals, [[0.25, 2.0], [-3.25, 2.0]], pose=pose)
     assert cov == [pytest.approx(2 / 14)]
     assert conc == [pytest.approx(0.5)]
@@ -103,31 +104,23 @@ def test_a_radar_turned_to_the_left():
 # --- realism report ------------------------------------------------------------------------------------
 
 
-class FakeScenario:
-    """The parts of a ScenarioFile the report reads."""
-
-    def __init__(self, ego, labels_per_frame, points_per_frame, poses, reflectors, normals):
-        self.meta = {"ego": ego, "radar": {"max_range": 5.0, "fov_deg": 60.0}, "frames": len(labels_per_frame)}
-        self.n_frames = len(labels_per_frame)
-        counts = [len(lab) for lab in labels_per_frame]
-        xy = np.concatenate([np.asarray(p, float).reshape(-1, 2) for p in points_per_frame])
-        pts = np.zeros((len(xy), 5), dtype=np.float32)
-        pts[:, :2] = xy
-        self._a = {
-            "radar_label": np.concatenate([np.asarray(lab, dtype=np.int8) for lab in labels_per_frame]),
-            "radar_offsets": np.array([0, *np.cumsum(counts)], dtype=np.int64),
-            "radar_points": pts,
-            "radar_pose": np.asarray(poses, float),
-            "reflectors": reflectors,
-            "reflector_normal": normals,
-        }
-
-    def __getitem__(self, name):
-        return self._a[name]
+def _recording(ego, labels_per_frame, points_per_frame, poses, reflectors, normals):
+    counts = [len(lab) for lab in labels_per_frame]
+    return Recording(
+        ego=ego,
+        labels=np.concatenate([np.asarray(lab, dtype=np.int64) for lab in labels_per_frame]),
+        offsets=np.array([0, *np.cumsum(counts)], dtype=np.int64),
+        xy=np.concatenate([np.asarray(p, float).reshape(-1, 2) for p in points_per_frame]),
+        radar_pose=np.asarray(poses, float),
+        reflectors=reflectors,
+        reflector_normal=normals,
+        max_range=5.0,
+        fov_deg=60.0,
+    )
 
 
 def _fakes():
-    static = FakeScenario(
+    static = _recording(
         "static",
         [[0, 4, 1, 4], [4, 0, 2]],
         # a label-1 point on a bin of its own does not count as a surface hit
@@ -136,11 +129,11 @@ def _fakes():
         WALL, WALL_N,
     )
     # looking along +y at a wall y = 2: radar-frame (2, 0.25) is world (-0.25, 2), a bin centre
-    dynamic = FakeScenario(
+    dynamic = _recording(
         "dynamic",
         [[4, 0, 0, 5, 3]],
         [[[2.0, 0.25], [1.0, 0.0], [1.0, 0.5], [2.0, 1.25], [3.0, 0.0]]],
-        [[0.0, 0.0, 0.6, math.pi / 2]],
+        [[0.0, 0.0, math.pi / 2]],
         np.array([[-6.0, 2.0, 6.0, 2.0]]), np.array([[0.0, -1.0]]),
     )
     return static, dynamic
@@ -183,3 +176,15 @@ def test_realism_report_of_nothing():
 def test_paper_figures_are_consistent():
     assert PAPER["points_per_frame"] == pytest.approx(227.55, abs=0.01)
     assert sum(PAPER["class_share"].values()) == pytest.approx(1.0, abs=1e-3)
+
+
+def test_unknown_labels_and_walls_count_apart():
+    static, _ = _fakes()
+    unlabelled = dataclasses.replace(static, ego=None, labels=np.full_like(static.labels, -1), reflectors=None)
+    r = realism_report([static, unlabelled])
+    assert (r["points"], r["unlabelled_points"], r["frames"]) == (7, 7, 4)
+    assert r["points_per_frame"] == pytest.approx(14 / 4)
+    # the unlabelled recording leaves the shares and the per-ego figures as they were
+    alone = realism_report([static])
+    assert r["class_share"] == alone["class_share"]
+    assert r["surface_coverage"]["static"] == alone["surface_coverage"]["static"]

@@ -1,0 +1,357 @@
+"""Reader of the Radar Ghost Dataset (Kraus et al., IROS 2021) h5 files into :class:`Sequence` s.
+
+Format as documented in https://github.com/flkraus/ghosts (``README.md``, ``label_convention.md``);
+``docs/ghost.md`` says what was verified there and what is assumed. One h5 file is one sequence;
+it holds two compound datasets, ``radar`` (one row per detection of either front radar) and
+``lidar`` (one row per lidar point). Points come out in the dataset's car frame (x forward, y left,
+m), which is documented as common to both radars, so ``Sequence.radar_mount`` is zero.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from sim.dataset import DatasetError
+
+from .base import Sequence
+
+__all__ = ["GhostConfig", "decode_label", "read_ghost"]
+
+# documented mounting positions in the car frame: x, y, z (m), yaw (rad); the lidar is not rotated
+RADAR_MOUNTS = {"left": (3.739, 0.658, 0.0305, 0.523599), "right": (3.739, -0.658, 0.0305, -0.523599)}
+LIDAR_MOUNT = (3.739, -0.194, 0.2806)
+SENSORS = ("left", "right")  # extra["sensor"] holds the index into this tuple
+
+# What a label code can mean once decoded; GhostConfig has one id field per name.
+CATEGORIES = ("background", "ignore", "noise", "sketchy", "other_class", "first", "second", "third",
+              "third_other", "order_1_or_2", "order_2_or_3", "undecided")
+_CAT = {name: i for i, name in enumerate(CATEGORIES)}
+_ORDERS = (0, 1, 2, 3, 4, 6)  # documented values of the O digit (a 3-bit set of possible orders)
+_CODE_RULE = ("0 (background), -1 (ignore), -2 (noise) or a 4-digit code CMTO with an optional minus "
+              "sign: C class 1-5, M is_main 0-1, T type 0-3, O order in {0, 1, 2, 3, 4, 6}")
+_TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+_SPLITS = ("train", "val", "test")
+
+_INT, _NUM, _STR, _BOOL = "iu", "iuf", "SUO", "biu"  # numpy dtype kinds a column may have
+_KIND_TEXT = {_INT: "an integer column", _NUM: "a numeric column", _STR: "a string column",
+              _BOOL: "a boolean column"}
+
+
+@dataclass(frozen=True)
+class GhostConfig:
+    """How the reader maps and checks the dataset.
+
+    Label fields are our class ids (``-1`` ignore, ``0`` none, ``1``-``3`` bounces; see
+    ``docs/ghost.md`` for the table) for each decoded category of a ``label_id``:
+
+    Attributes:
+        background, ignore, noise: the special codes 0, -1 and -2.
+        sketchy: negative 4-digit codes ("sketchy/unsure"); None decodes them like the positive code.
+        other_class: objects whose class digit C is not in ``target_classes``.
+        first: order 1 (real object). second: order 2, either type. third: type 2, order 3
+            (radar -> wall -> object -> wall -> radar). third_other: order 3 of type 1, "1 or 2" or
+            undecided. order_1_or_2, order_2_or_3: the ambiguous orders O = 3 and O = 6.
+            undecided: order O = 0 (higher-order or random multipath, other objects' multipath).
+        target_classes: class digits treated as our targets (1 pedestrian, 2 cyclist, 3 car,
+            4 large vehicle, 5 motorcycle).
+        time_unit: unit of the ``frame_timestamp``/``timestamp`` columns, ``"s"``, ``"ms"``, ``"us"``,
+            ``"ns"``, or ``"auto"``: the unit that puts the median frame step between 1 ms and 1 s.
+        lidar_max_dt_s: a lidar point further in time than this from every radar frame is left out
+            (counted); None: half the median radar frame step.
+        mount_tolerance_m: if set, the car-frame ``x_cc, y_cc`` must agree with ``r_sc, phi_sc``
+            put through the documented sensor mounts to within this (m).
+        doppler_sign: factor on ``vr_sc`` to give our convention (approaching positive); the
+            dataset does not document its sign, so 1 keeps it as stored.
+        radar_height_m: height of the car-frame origin above the ground (m), which the dataset
+            does not document (the radars sit at z = 0.0305 m in that frame).
+    """
+
+    background: int = 0
+    ignore: int = -1
+    noise: int = -1
+    sketchy: int | None = -1
+    other_class: int = -1
+    first: int = 1
+    second: int = 2
+    third: int = 3
+    third_other: int = -1
+    order_1_or_2: int = -1
+    order_2_or_3: int = -1
+    undecided: int = -1
+    target_classes: tuple[int, ...] = (1,)
+    time_unit: str = "auto"
+    lidar_max_dt_s: float | None = None
+    mount_tolerance_m: float | None = None
+    doppler_sign: float = 1.0
+    radar_height_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in CATEGORIES and not (f.name == "sketchy" and value is None):
+                if not isinstance(value, int) or not -1 <= value <= 5:
+                    raise ValueError(f"GhostConfig.{f.name} = {value!r}; expected a class id -1..5")
+        if not self.target_classes or not set(self.target_classes) <= {1, 2, 3, 4, 5}:
+            raise ValueError(f"GhostConfig.target_classes = {self.target_classes!r}; expected class digits 1-5")
+        if self.time_unit != "auto" and self.time_unit not in _TIME_UNITS:
+            raise ValueError(f"GhostConfig.time_unit = {self.time_unit!r}; "
+                             f"expected 'auto' or one of {list(_TIME_UNITS)}")
+        if self.lidar_max_dt_s is not None and not self.lidar_max_dt_s > 0:
+            raise ValueError(f"GhostConfig.lidar_max_dt_s = {self.lidar_max_dt_s!r}; expected > 0 or None")
+        if self.mount_tolerance_m is not None and not self.mount_tolerance_m >= 0:
+            raise ValueError(f"GhostConfig.mount_tolerance_m = {self.mount_tolerance_m!r}; expected >= 0 or None")
+
+    def id_table(self) -> np.ndarray:
+        """(len(CATEGORIES),) int64: our id for each category (``sketchy`` None is never looked up)."""
+        return np.array([-1 if getattr(self, c) is None else getattr(self, c) for c in CATEGORIES], dtype=np.int64)
+
+
+def _categorize(codes: np.ndarray, decode_sketchy: bool, target_classes: tuple[int, ...],
+                where: str = "label_id") -> np.ndarray:
+    """(N,) int8 index into CATEGORIES of each label code; DatasetError for undocumented codes."""
+    codes = np.asarray(codes)
+    if codes.dtype.kind not in _INT:
+        raise DatasetError(f"{where}: dtype {codes.dtype}; expected integer label codes")
+    codes = codes.astype(np.int64)
+    a = np.abs(codes)
+    c, m, t, o = a // 1000 % 10, a // 100 % 10, a // 10 % 10, a % 10
+    special = (codes == 0) | (codes == -1) | (codes == -2)
+    four = (a >= 1000) & (a <= 9999)
+    valid = special | (four & (c >= 1) & (c <= 5) & (m <= 1) & (t <= 3) & np.isin(o, _ORDERS))
+    if not valid.all():
+        bad = np.unique(codes[~valid])
+        raise DatasetError(f"{where}: {int((~valid).sum())} rows have undocumented label codes "
+                           f"{bad[:8].tolist()}; expected {_CODE_RULE}")
+    cat = np.full(codes.shape, _CAT["undecided"], dtype=np.int8)
+    cat[o == 1] = _CAT["first"]
+    cat[o == 2] = _CAT["second"]
+    cat[(o == 4) & (t == 2)] = _CAT["third"]
+    cat[(o == 4) & (t != 2)] = _CAT["third_other"]
+    cat[o == 3] = _CAT["order_1_or_2"]
+    cat[o == 6] = _CAT["order_2_or_3"]
+    # precedence: the tags below override what the digits say
+    cat[~np.isin(c, target_classes)] = _CAT["other_class"]
+    if not decode_sketchy:
+        cat[codes < -2] = _CAT["sketchy"]
+    cat[codes == 0] = _CAT["background"]
+    cat[codes == -1] = _CAT["ignore"]
+    cat[codes == -2] = _CAT["noise"]
+    return cat
+
+
+def decode_label(codes: np.ndarray, config: GhostConfig | None = None) -> np.ndarray:
+    """Our class ids (int64, same shape) of the dataset's ``label_id`` codes.
+
+    Raises:
+        DatasetError: a code outside the documented convention, or non-integer codes.
+    """
+    config = config or GhostConfig()
+    cat = _categorize(codes, config.sketchy is None, config.target_classes)
+    return config.id_table()[cat]
+
+
+def _column(arr: np.ndarray, name: str, kinds: str, where: str, finite: bool = True) -> np.ndarray:
+    """Column ``name`` of a struct array, checked for presence, dtype kind and (numbers) finiteness."""
+    if name not in arr.dtype.names:
+        raise DatasetError(f"{where} has no column {name!r}; expected {_KIND_TEXT[kinds]} {name!r} "
+                           f"(columns present: {list(arr.dtype.names)})")
+    col = arr[name]
+    if col.dtype.kind not in kinds or col.ndim != 1:
+        raise DatasetError(f"{where} column {name!r} has dtype {col.dtype} and shape {col.shape}; "
+                           f"expected {_KIND_TEXT[kinds]} of one value per row")
+    if finite and col.dtype.kind == "f" and not np.isfinite(col).all():
+        raise DatasetError(f"{where} column {name!r} has {int((~np.isfinite(col)).sum())} non-finite "
+                           f"values; expected finite numbers")
+    return col
+
+
+def _sensor_index(col: np.ndarray, where: str) -> np.ndarray:
+    """(N,) int8 index into SENSORS of the ``sensor`` column (fixed or variable-length strings)."""
+    values, inverse = np.unique(col, return_inverse=True)
+    names = [v.decode() if isinstance(v, bytes) else str(v) for v in values.tolist()]
+    unknown = [n for n in names if n not in SENSORS]
+    if unknown:
+        raise DatasetError(f"{where} column 'sensor' has values {unknown}; expected one of {list(SENSORS)}")
+    return np.array([SENSORS.index(n) for n in names], dtype=np.int8)[inverse.reshape(-1)]
+
+
+def _time_scale(frame_times: np.ndarray, unit: str, where: str) -> tuple[float, str]:
+    """Seconds per stored time unit: ``unit`` itself, or inferred from the median frame step."""
+    if unit != "auto":
+        return _TIME_UNITS[unit], unit
+    steps = np.diff(frame_times)
+    steps = steps[steps > 0]
+    if not len(steps):
+        raise DatasetError(f"{where} column 'frame_timestamp': fewer than two distinct frame times to infer "
+                           f"its unit from; expected GhostConfig.time_unit set to one of {list(_TIME_UNITS)}")
+    step = float(np.median(steps))
+    for name, scale in _TIME_UNITS.items():
+        # the candidate ranges are a factor 1000 apart, so at most one unit fits
+        if 1e-3 <= step * scale < 1.0:
+            return scale, name
+    raise DatasetError(f"{where} column 'frame_timestamp': median frame step {step:g} fits no unit; expected "
+                       f"a radar cycle of 1 ms to 1 s, or GhostConfig.time_unit set explicitly")
+
+
+def _load(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The ``radar`` and ``lidar`` struct arrays of one file, read into memory."""
+    try:
+        with h5py.File(path, "r") as f:
+            out = []
+            for name in ("radar", "lidar"):
+                if name not in f:
+                    raise DatasetError(f"{path}: no dataset {name!r}; expected datasets 'radar' and 'lidar' "
+                                       f"(members present: {sorted(f.keys())})")
+                ds = f[name]
+                if not isinstance(ds, h5py.Dataset) or ds.dtype.names is None or ds.ndim != 1:
+                    raise DatasetError(f"{path}: {name!r} is {ds!r}; expected a 1-d compound (struct) dataset")
+                out.append(ds[()])
+    except OSError as e:
+        # h5py raises OSError for files that are not HDF5, truncated or unreadable
+        raise DatasetError(f"{path}: cannot read as HDF5 ({e}); expected a Radar Ghost Dataset h5 file") from e
+    return out[0], out[1]
+
+
+def _lidar_car_frame(lidar: np.ndarray, where: str) -> tuple[np.ndarray, str]:
+    """(M, 3) lidar points in the car frame (m) and the dataset version their columns imply."""
+    names = lidar.dtype.names
+    if all(f"{a}_cc" in names for a in "xyz"):
+        cols, version, shift = ("x_cc", "y_cc", "z_cc"), "1.1", np.zeros(3)
+    elif all(f"{a}_sc" in names for a in "xyz"):
+        # v1.0 stores the lidar frame, documented as the car frame shifted to the mount (no rotation)
+        cols, version, shift = ("x_sc", "y_sc", "z_sc"), "1.0", np.array(LIDAR_MOUNT)
+    else:
+        raise DatasetError(f"{where} has neither columns 'x_cc', 'y_cc', 'z_cc' (v1.1) nor 'x_sc', 'y_sc', "
+                           f"'z_sc' (v1.0); columns present: {list(names)}")
+    xyz = np.column_stack([_column(lidar, c, _NUM, where, finite=False) for c in cols]).astype(np.float64)
+    return xyz + shift, version
+
+
+def _align_lidar(frame_times: np.ndarray, lidar_times: np.ndarray, max_dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest radar frame (M,) of each lidar time (s) and whether it lies within ``max_dt`` of it."""
+    hi = np.clip(np.searchsorted(frame_times, lidar_times), 0, len(frame_times) - 1)
+    lo = np.maximum(hi - 1, 0)
+    # ties go to the earlier frame
+    k = np.where(np.abs(lidar_times - frame_times[lo]) <= np.abs(frame_times[hi] - lidar_times), lo, hi)
+    return k, np.abs(frame_times[k] - lidar_times) <= max_dt
+
+
+def _name_parts(path: Path) -> tuple[str | None, str | None]:
+    """Split and scenario from ``scenario-xx_..._split.h5`` (split also from the parent folder)."""
+    tokens = path.stem.split("_")
+    split = tokens[-1] if tokens[-1] in _SPLITS else (path.parent.name if path.parent.name in _SPLITS else None)
+    layout = tokens[0] if tokens[0].startswith("scenario-") else None
+    return split, layout
+
+
+def _read_file(path: Path, config: GhostConfig) -> Sequence:
+    radar, lidar = _load(path)
+    where = f"{path}: dataset 'radar'"
+    if not len(radar):
+        raise DatasetError(f"{where} has no rows; expected at least one radar detection")
+    frame = _column(radar, "frame", _INT, where)
+    order = np.argsort(frame, kind="stable")  # frame order, file order within a frame
+    frame = frame[order]
+    stamp = _column(radar, "frame_timestamp", _NUM, where)[order].astype(np.float64)
+    sensor = _sensor_index(_column(radar, "sensor", _STR, where)[order], where)
+    x, y, vr, amp = (_column(radar, c, _NUM, where)[order].astype(np.float64)
+                     for c in ("x_cc", "y_cc", "vr_sc", "amp"))
+    codes = _column(radar, "label_id", _INT, where)[order].astype(np.int64)
+    cat = _categorize(codes, config.sketchy is None, config.target_classes, f"{where} column 'label_id'")
+    labels = config.id_table()[cat]
+
+    frame_ids, starts = np.unique(frame, return_index=True)
+    offsets = np.append(starts, len(frame)).astype(np.int64)
+    raw_times = np.minimum.reduceat(stamp, starts)
+    if np.any(np.diff(raw_times) < 0):
+        raise DatasetError(f"{where} column 'frame_timestamp' decreases while 'frame' increases; "
+                           f"expected frame times in frame order")
+    scale, unit = _time_scale(raw_times, config.time_unit, where)
+    time = raw_times * scale
+
+    mounts = np.array([RADAR_MOUNTS[s] for s in SENSORS])[sensor]  # N x [x, y, z, yaw]
+    residual = None
+    if "r_sc" in radar.dtype.names and "phi_sc" in radar.dtype.names:
+        r = _column(radar, "r_sc", _NUM, where)[order]
+        azimuth = mounts[:, 3] + _column(radar, "phi_sc", _NUM, where)[order]
+        residual = float(np.max(np.hypot(mounts[:, 0] + r * np.cos(azimuth) - x,
+                                         mounts[:, 1] + r * np.sin(azimuth) - y)))
+        if config.mount_tolerance_m is not None and residual > config.mount_tolerance_m:
+            raise DatasetError(f"{where} columns 'x_cc', 'y_cc' differ from 'r_sc', 'phi_sc' through the "
+                               f"documented sensor mounts by up to {residual:.3f} m; expected at most "
+                               f"{config.mount_tolerance_m} m")
+
+    lidar_where = f"{path}: dataset 'lidar'"
+    lidar_xyz, version = _lidar_car_frame(lidar, lidar_where)
+    lidar_time = _column(lidar, "timestamp", _NUM, lidar_where, finite=False).astype(np.float64) * scale
+    finite = np.isfinite(lidar_xyz).all(axis=1) & np.isfinite(lidar_time)
+    if config.lidar_max_dt_s is not None:
+        max_dt = config.lidar_max_dt_s
+    else:
+        max_dt = 0.5 * float(np.median(np.diff(time))) if len(time) > 1 else np.inf
+    k, near = _align_lidar(time, lidar_time[finite], max_dt)
+    lidar_rows = np.flatnonzero(finite)[near]
+    lidar_order = np.argsort(k[near], kind="stable")
+    lidar_counts = np.bincount(k[near], minlength=len(time))
+
+    ignored = dict(zip(CATEGORIES, np.bincount(cat[labels == -1], minlength=len(CATEGORIES)).tolist()))
+    ignored["lidar_nonfinite"] = int((~finite).sum())
+    ignored["lidar_unmatched"] = int((~near).sum())
+    extra = {
+        "ignored": ignored,
+        "version": version,
+        "kind": "virtual" if "original_uuid" in radar.dtype.names else "original",
+        "frame": frame_ids.astype(np.int64),
+        "sensor": sensor,
+        "label_code": codes,
+        "time_unit": unit,
+        "lidar_max_dt_s": max_dt,
+        "mount_residual_m": residual,
+        "sensor_mounts": {**{s: list(RADAR_MOUNTS[s]) for s in SENSORS}, "lidar": list(LIDAR_MOUNT)},
+    }
+    if "instance_id" in radar.dtype.names:
+        extra["instance_id"] = _column(radar, "instance_id", _INT, where)[order].astype(np.int64)
+    if "group" in radar.dtype.names:
+        extra["group"] = _column(radar, "group", _BOOL, where)[order].astype(bool)
+
+    split, layout = _name_parts(path)
+    return Sequence(
+        name=path.name, ego=None, split=split, layout=layout, time=time, offsets=offsets,
+        points=np.column_stack([x, y, config.doppler_sign * vr, amp]), labels=labels,
+        odometry=None, pose=None, radar_mount=np.zeros(3), radar_height=config.radar_height_m,
+        lidar_offsets=np.concatenate([[0], np.cumsum(lidar_counts)]).astype(np.int64),
+        lidar_points=lidar_xyz[lidar_rows][lidar_order], extra=extra,
+    )
+
+
+def read_ghost(path: str | Path, config: GhostConfig | None = None) -> list[Sequence]:
+    """One :class:`Sequence` per Radar Ghost Dataset h5 file.
+
+    Args:
+        path: one ``.h5`` file, or a directory searched recursively for them (sorted by path).
+        config: label mapping and checks; defaults to ``GhostConfig()``.
+
+    Returns:
+        Sequences with points ``[x_cc, y_cc, doppler_sign * vr_sc, amp]`` in the car frame (m, m/s,
+        amplitude as stored), time in s, lidar points (car frame, m) grouped by nearest radar frame.
+
+    Raises:
+        DatasetError: a missing path, an unreadable file, a missing dataset or column, a column of
+            the wrong type, a non-finite radar value or an undocumented label code; the message
+            names the file and the field.
+    """
+    config = config or GhostConfig()
+    path = Path(path)
+    if path.is_dir():
+        files = sorted(path.rglob("*.h5"))
+        if not files:
+            raise DatasetError(f"{path}: no .h5 files; expected Radar Ghost Dataset sequences (*.h5)")
+    elif path.is_file():
+        files = [path]
+    else:
+        raise DatasetError(f"{path}: no such file or directory; expected a .h5 file or a directory of them")
+    return [_read_file(f, config) for f in files]

@@ -1,0 +1,58 @@
+"""The synthetic reader: lidar scans in the radar frame, specs routed to the right reader."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from nlos.autolabel import segment_distance
+from nlos.datasets import open_dataset, parse_spec
+from sim.dataset import DatasetError
+from sim.geometry import to_local
+
+
+@pytest.fixture(scope="module")
+def lidar_dataset(tmp_path_factory, b1):
+    from sim.generate import GenerationConfig, generate
+    from sim.lidar import LidarConfig
+    from sim.scenario import SamplerConfig, split_plan
+
+    out = tmp_path_factory.mktemp("lidar_dataset")
+    cfg = dataclasses.replace(GenerationConfig(), sampler=SamplerConfig(duration=0.5), camera_enabled=False, lidar_every=2,
+                              lidar=LidarConfig(channels=4, azimuth_step_deg=2.0))
+    generate(out, {"B1": b1.spec}, split_plan(1), cfg, seed=5, workers=1)
+    return out
+
+
+def test_lidar_wall_hits_lie_on_the_reflectors_in_the_radar_frame(lidar_dataset):
+    from sim.dataset import read_manifest, read_scenario
+
+    (seq,) = open_dataset(lidar_dataset)
+    entry = read_manifest(lidar_dataset)["scenarios"][0]
+    with read_scenario(lidar_dataset / entry["file"]) as f:
+        semantic, scans = f["lidar_semantic"], f["lidar_frame"]
+    counts = np.diff(seq.lidar_offsets)
+    assert counts[scans].sum() == len(seq.lidar_points) and np.all(counts[1::2] == 0) and np.all(counts[scans] > 0)
+    pose = seq.extra["radar_pose"]
+    wall = semantic == 3
+    for j, k in enumerate(scans):
+        rows = slice(seq.lidar_offsets[k], seq.lidar_offsets[k + 1])
+        walls = np.hstack([to_local(seq.reflectors[:, :2], pose[k, :2], pose[k, 3]),
+                           to_local(seq.reflectors[:, 2:], pose[k, :2], pose[k, 3])])
+        hits = seq.lidar_points[rows][wall[rows]]
+        # within the range noise (and facet rounding) of some reflector
+        assert np.percentile(segment_distance(hits[:, :2], walls).min(axis=1), 95) < 0.1
+        ground = seq.lidar_points[rows][semantic[rows] == 1]
+        assert np.allclose(ground[:, 2], -seq.radar_height, atol=0.1)
+
+
+def test_specs_route_by_kind(tmp_path, lidar_dataset):
+    assert parse_spec(lidar_dataset) == ("synthetic", lidar_dataset)
+    assert parse_spec(f"synthetic:{lidar_dataset}") == ("synthetic", lidar_dataset)
+    assert parse_spec("ghost:/data/x.h5")[0] == "ghost"
+    with pytest.raises(ValueError, match="unknown dataset kind 'nuscenes'"):
+        parse_spec("nuscenes:/data")
+    with pytest.raises(DatasetError, match="no sequences in splits eval"):
+        open_dataset(lidar_dataset, ("eval",))
