@@ -16,6 +16,7 @@ import torch
 from torch.utils.data import Dataset
 
 from sim.camera import CameraConfig, unproject
+from sim.dataset import DatasetError
 
 from .bev import BevConfig
 from .datasets import Sequence
@@ -88,7 +89,7 @@ class FrameDataset(Dataset):
         if use_camera:
             blind = [s.name for s in sequences if s.images is None or s.camera is None or s.cam_to_radar is None]
             if blind:
-                raise ValueError(f"{', '.join(blind[:3])}{' ...' if len(blind) > 3 else ''}: no calibrated camera images "
+                raise DatasetError(f"{', '.join(blind[:3])}{' ...' if len(blind) > 3 else ''}: no calibrated camera images "
                                  "for a camera model; use the radar-only variant "
                                  "([model] use_camera = false, query = key = value = \"radar\")")
         self.use_camera = use_camera
@@ -108,6 +109,9 @@ class FrameDataset(Dataset):
         feats, rows, ages = [], [], []
         for f in frames:
             if not 0 <= f < seq.n_frames:
+                continue
+            # a past frame whose pose (or the current one's) is unknown cannot be moved: left out
+            if f != k and not (np.isfinite(poses[f]).all() and np.isfinite(poses[k]).all()):
                 continue
             sl = seq.frame(f)
             idx = np.arange(sl.start, sl.stop)

@@ -20,6 +20,7 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import DataLoader
 
+from sim.dataset import DatasetError
 from sim.schema import from_dict, load_toml, spec, to_dict
 
 from .bev import BevConfig
@@ -213,7 +214,7 @@ def train(
     train_seqs = [s for s in sequences if s.split in TRAIN_SPLITS]
     held_seqs = [s for s in sequences if s.split in HELD_OUT]
     if not train_seqs:
-        raise ValueError(f"{data}: no scenarios in the training split")
+        raise DatasetError(f"{data}: no sequences in the training split {TRAIN_SPLITS}")
     train_set = FrameDataset(train_seqs, cfg.data, use_camera=uses_camera(cfg), frame_stride=cfg.train_frame_stride)
     held_set = FrameDataset(held_seqs or train_seqs, cfg.data, use_camera=uses_camera(cfg))
     model = build_model(cfg)

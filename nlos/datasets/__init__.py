@@ -16,6 +16,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from sim.dataset import DatasetError
+
 from .base import Sequence
 
 __all__ = ["Sequence", "open_dataset", "parse_spec", "KINDS"]
@@ -30,7 +32,7 @@ def parse_spec(spec: str | Path) -> tuple[str, Path]:
     if not sep or Path(text).exists():
         return "synthetic", Path(text)
     if kind not in KINDS:
-        raise ValueError(f"{text}: unknown dataset kind {kind!r}; expected one of {', '.join(k + ':PATH' for k in KINDS)} "
+        raise DatasetError(f"{text}: unknown dataset kind {kind!r}; expected one of {', '.join(k + ':PATH' for k in KINDS)} "
                          "or a plain path")
     return kind, Path(rest)
 
@@ -60,8 +62,6 @@ def open_dataset(spec: str | Path, splits: tuple[str, ...] | None = None, config
     ``RosbagConfig``); None takes its defaults. Raises :class:`sim.dataset.DatasetError` when no
     sequence is left.
     """
-    from sim.dataset import DatasetError
-
     kind, path = parse_spec(spec)
     sequences = _read(kind, path, config)
     unsplit = sorted((s for s in sequences if s.split is None), key=lambda s: s.name)

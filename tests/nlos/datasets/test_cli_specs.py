@@ -1,0 +1,83 @@
+"""`nlos stats`, `nlos train` and `nlos evaluate` on real-data specs (fixtures of each format)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from test_ghost import _basic, _lidar, _write
+from test_radarscenes import make_scenes, write_sequence
+from test_rosbag import write_bag
+
+from nlos.cli import main
+from nlos.datasets import open_dataset
+
+RADAR_ONLY = """
+epochs = 1
+batch_size = 2
+[data]
+history = 2
+[data.bev]
+resolution = 1.0
+[model]
+channels = 8
+point_hidden = 16
+heads = 2
+attention_layers = 1
+use_camera = false
+query = "radar"
+key = "radar"
+value = "radar"
+"""
+
+
+@pytest.fixture()
+def specs(tmp_path):
+    ghost = _write(tmp_path / "scenario-1_a_train.h5", radar=_basic(), lidar=_lidar([0.0, 0.1], [[5, 1, 0.2], [6, 1, 0.3]]))
+    scenes = tmp_path / "radarscenes"
+    for i in range(1, 5):
+        write_sequence(scenes / f"sequence_{i}", scenes={**make_scenes(), "category": "train" if i < 4 else "validation"})
+    bags = tmp_path / "bags"
+    bags.mkdir()
+    for i in range(5):
+        write_bag(bags / f"drive_{i}.bag", 1)
+    return {"ghost": f"ghost:{ghost}", "radarscenes": f"radarscenes:{scenes}", "rosbag": f"rosbag:{bags}"}
+
+
+@pytest.mark.parametrize("kind", ["ghost", "radarscenes", "rosbag"])
+def test_stats_reads_every_kind(specs, kind, capsys):
+    sequences = open_dataset(specs[kind])
+    assert main(["stats", specs[kind], "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    n_points = sum(len(s.points) for s in sequences)
+    unknown = sum(int((s.labels < 0).sum()) for s in sequences)
+    assert report["frames"] == sum(s.n_frames for s in sequences)
+    assert (report["points"], report["unlabelled_points"]) == (n_points - unknown, unknown)
+    assert main(["stats", specs[kind]]) == 0
+    assert "sequences" in capsys.readouterr().out
+
+
+def test_splits_of_the_source_or_a_deterministic_one(specs):
+    assert [s.split for s in open_dataset(specs["radarscenes"])] == ["train"] * 3 + ["val"]
+    # bags carry no split: every fifth in name order is held out
+    splits = {s.name: s.split for s in open_dataset(specs["rosbag"])}
+    assert splits == {f"drive_{i}.bag": "val" if i == 4 else "train" for i in range(5)}
+
+
+def test_train_and_evaluate_on_radarscenes(specs, tmp_path, capsys):
+    config = tmp_path / "radar_only.toml"
+    config.write_text(RADAR_ONLY)
+    run = tmp_path / "run"
+    assert main(["train", "--data", specs["radarscenes"], "--out", str(run), "--config", str(config)]) == 0
+    assert "best epoch 1 of 1" in capsys.readouterr().out
+    assert main(["evaluate", "--run", str(run), "--data", specs["radarscenes"], "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    held = open_dataset(specs["radarscenes"], ("val",))
+    assert report["all"]["points"] == sum(int((s.labels >= 0).sum()) for s in held)
+
+
+def test_a_camera_model_on_camera_less_data_is_a_clear_error(specs, tmp_path, capsys):
+    config = tmp_path / "camera.toml"
+    config.write_text(RADAR_ONLY.split("use_camera")[0])
+    assert main(["train", "--data", specs["ghost"], "--out", str(tmp_path / "run"), "--config", str(config)]) == 2
+    assert "no calibrated camera images" in capsys.readouterr().err
