@@ -193,7 +193,9 @@ def label_sequence(seq: Sequence, cfg: AutolabelConfig = AutolabelConfig()) -> t
 
     Frames with a lidar scan get walls from that scan and are labelled; the others keep -1. The
     radar's velocity comes from the ego poses (``seq.pose`` where known, else the odometry);
-    pedestrian annotations (world) move into the radar frame with the same poses.
+    pedestrian annotations (world) move into the radar frame with the same poses. Points of
+    several radars in one car frame (``extra["sensor"]``, ``extra["sensor_mounts"]``) are labelled
+    from their own radar's position and boresight, since every rule casts rays from the radar.
     """
     if seq.lidar_offsets is None or seq.lidar_points is None:
         raise ValueError(f"{seq.name}: the sequence has no lidar scans to label from")
@@ -201,6 +203,10 @@ def label_sequence(seq: Sequence, cfg: AutolabelConfig = AutolabelConfig()) -> t
     ego = seq.pose if seq.pose is not None else seq.odometry
     poses = radar_poses(ego, seq.radar_mount) if ego is not None else np.zeros((seq.n_frames, 3))
     dt = float(np.median(np.diff(seq.time))) if seq.n_frames > 1 else 0.1
+    if "sensor" in seq.extra:
+        sensor, mounts = np.asarray(seq.extra["sensor"]), np.asarray(seq.extra["sensor_mounts"], dtype=np.float64)
+    else:
+        sensor, mounts = np.zeros(len(seq.points), dtype=np.int64), np.zeros((1, 3))
     for k in np.nonzero(np.diff(seq.lidar_offsets) > 0)[0]:
         sl = seq.frame(k)
         walls = extract_walls(seq.lidar_points[seq.lidar_offsets[k]:seq.lidar_offsets[k + 1]], cfg)
@@ -209,5 +215,13 @@ def label_sequence(seq: Sequence, cfg: AutolabelConfig = AutolabelConfig()) -> t
             world = seq.ped_position[k].astype(np.float64)
             peds = to_local(world[np.isfinite(world).all(axis=1)], poses[k, :2], poses[k, 2])
         pts = seq.points[sl].astype(np.float64)
-        labels[sl] = label_frame(pts[:, :2], pts[:, 2], radar_velocity(poses, int(k), dt), walls, peds, cfg)
+        velocity = radar_velocity(poses, int(k), dt)
+        for s in np.unique(sensor[sl]):
+            rows = sl.start + np.nonzero(sensor[sl] == s)[0]
+            at, yaw = mounts[s, :2], mounts[s, 2]
+            w = to_local(walls.reshape(-1, 2), at, yaw).reshape(-1, 4)
+            # the sensor's velocity: the car's, turned into its boresight (yaw rate neglected)
+            v = to_local(velocity[None], np.zeros(2), yaw)[0]
+            labels[rows] = label_frame(to_local(pts[rows - sl.start, :2], at, yaw), pts[rows - sl.start, 2], v, w,
+                                       to_local(peds, at, yaw), cfg)
     return labels, labels >= 0

@@ -175,18 +175,32 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _open(args: argparse.Namespace, splits: tuple[str, ...] | None = None) -> list:
+    """The sequences of ``--data`` with the reader configuration of ``--source-config``."""
+    from .datasets import load_source_config, open_dataset
+
+    return open_dataset(args.data, splits, load_source_config(args.data, args.source_config))
+
+
 def _cmd_stats(args: argparse.Namespace) -> int:
     from sim.stats import PAPER, realism_report
 
-    from .datasets import open_dataset
-
-    report = realism_report(seq.recording() for seq in open_dataset(args.data))
+    sequences = _open(args)
+    report = realism_report(seq.recording() for seq in sequences)
+    # what the readers left out or marked unknown, by reason (nothing is dropped silently)
+    ignored: dict[str, int] = {}
+    for seq in sequences:
+        for reason, n in seq.extra.get("ignored", {}).items():
+            ignored[reason] = ignored.get(reason, 0) + int(n)
+    report["ignored_by_reader"] = ignored
     if args.json:
         print(json.dumps(report))
         return 0
     names = ["none", "1st bounce", "2nd bounce", "3rd bounce", "1st bounce surface", "3rd bounce surface"]
     unlabelled = f" (and {report['unlabelled_points']} unlabelled)" if report["unlabelled_points"] else ""
     print(f"{args.data}: {report['scenarios']} sequences, {report['frames']} frames, {report['points']} labelled points{unlabelled}")
+    if any(ignored.values()):
+        print("ignored by the reader: " + ", ".join(f"{reason} {n}" for reason, n in ignored.items() if n))
     print(f"{'figure':<34}{'this dataset':>14}{'paper (real)':>14}")
     print(f"{'points per frame':<34}{report['points_per_frame']:>14.1f}{PAPER['points_per_frame']:>14.1f}")
     for i, name in enumerate(names):
@@ -206,7 +220,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from .train import load_train_config, train
 
     cfg = load_train_config(args.config, quick=args.quick)
-    summary = train(args.data, args.out, cfg, progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=False))
+    summary = train(_open(args), args.out, cfg, progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=False))
     held = summary["held_out"]["all"]
     print(f"{args.out}: best epoch {summary['best_epoch']} of {cfg.epochs}, held-out accuracy {held['accuracy']:.3f}, "
           f"macro-F1 {held['macro_f1']:.3f}, surface IoU {held.get('surface_iou', float('nan')):.3f}; "
@@ -232,12 +246,11 @@ def _print_report(report: dict) -> None:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from .data import FrameDataset
-    from .datasets import open_dataset
     from .train import HELD_OUT, evaluate_model, load_run, uses_camera
 
     model, cfg, _ = load_run(args.run)
     splits = None if args.all else HELD_OUT
-    sequences = open_dataset(args.data, splits)
+    sequences = _open(args, splits)
     report = evaluate_model(model, FrameDataset(sequences, cfg.data, use_camera=uses_camera(cfg)), cfg.batch_size)
     if args.json:
         print(json.dumps(report))
@@ -292,6 +305,16 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _data_arguments(p: argparse.ArgumentParser, positional: bool = False) -> None:
+    """The dataset spec and its reader configuration, read by :func:`_open`."""
+    text = "dataset directory or spec (synthetic:, ghost:, radarscenes:, rosbag:)"
+    if positional:
+        p.add_argument("data", help=text)
+    else:
+        p.add_argument("--data", required=True, help=text)
+    p.add_argument("--source-config", help="reader configuration (TOML: GhostConfig, RadarScenesConfig or RosbagConfig fields)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="nlos", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -332,7 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_generate)
 
     p = sub.add_parser("train", help="train the fusion model")
-    p.add_argument("--data", required=True, help="dataset directory or spec (synthetic:, ghost:, radarscenes:, rosbag:)")
+    _data_arguments(p)
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument("--config", help="training configuration (TOML), over the defaults or --quick")
     p.add_argument("--quick", action="store_true", help="the small configuration that trains in minutes")
@@ -340,7 +363,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="score a trained run: points and surface, ego-static and ego-dynamic")
     p.add_argument("--run", required=True)
-    p.add_argument("--data", required=True, help="dataset directory or spec (synthetic:, ghost:, radarscenes:, rosbag:)")
+    _data_arguments(p)
     p.add_argument("--all", action="store_true", help="every scenario, not only the held-out ones")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_evaluate)
@@ -362,7 +385,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("stats", help="the realism report of a dataset beside the paper's figures")
-    p.add_argument("data", help="dataset directory or spec (synthetic:, ghost:, radarscenes:, rosbag:)")
+    _data_arguments(p, positional=True)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_stats)
     return parser

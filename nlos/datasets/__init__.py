@@ -20,7 +20,7 @@ from sim.dataset import DatasetError
 
 from .base import Sequence
 
-__all__ = ["Sequence", "open_dataset", "parse_spec", "KINDS"]
+__all__ = ["Sequence", "open_dataset", "parse_spec", "load_source_config", "KINDS"]
 
 KINDS = ("synthetic", "ghost", "radarscenes", "rosbag")
 
@@ -35,6 +35,39 @@ def parse_spec(spec: str | Path) -> tuple[str, Path]:
         raise DatasetError(f"{text}: unknown dataset kind {kind!r}; expected one of {', '.join(k + ':PATH' for k in KINDS)} "
                          "or a plain path")
     return kind, Path(rest)
+
+
+def _config_class(kind: str) -> type | None:
+    if kind == "ghost":
+        from .ghost import GhostConfig
+
+        return GhostConfig
+    if kind == "radarscenes":
+        from .radarscenes import RadarScenesConfig
+
+        return RadarScenesConfig
+    if kind == "rosbag":
+        from .rosbag import RosbagConfig
+
+        return RosbagConfig
+    return None
+
+
+def load_source_config(spec: str | Path, path: str | Path | None) -> Any:
+    """The reader configuration of a spec's kind from a TOML file (its fields at the top level),
+    or None (the reader's defaults) without a file."""
+    if path is None:
+        return None
+    from sim.schema import from_dict, load_toml
+
+    kind, _ = parse_spec(spec)
+    cls = _config_class(kind)
+    if cls is None:
+        raise DatasetError(f"{path}: the {kind} reader takes no configuration")
+    try:
+        return from_dict(cls, load_toml(path), source=str(path))
+    except (TypeError, ValueError) as err:
+        raise DatasetError(f"{path}: {err}") from err
 
 
 def _read(kind: str, path: Path, config: Any) -> list[Sequence]:

@@ -34,7 +34,9 @@ class Sequence:
         lidar_offsets: (F + 1,) and lidar_points: (M, 3) lidar points of each frame in the radar
             frame (m), where the source has a lidar.
         extra: anything else a reader keeps (for example the provenance arrays, or
-            ``extra["ignored"]``: counts of points a reader left out, by reason).
+            ``extra["ignored"]``: counts of points a reader left out, by reason). Points of several
+            radars in one car frame: ``extra["sensor"]`` (N,) the index of each point's radar into
+            ``extra["sensor_mounts"]`` (S, 3) ``[x, y, yaw]`` in the points' frame (m, rad).
     """
 
     name: str

@@ -133,6 +133,8 @@ def _categorize(codes: np.ndarray, decode_sketchy: bool, target_classes: tuple[i
     cat[(o == 4) & (t != 2)] = _CAT["third_other"]
     cat[o == 3] = _CAT["order_1_or_2"]
     cat[o == 6] = _CAT["order_2_or_3"]
+    # the convention's own rule: an undecided type or order makes the whole code undecided
+    cat[(t == 0) | (o == 0)] = _CAT["undecided"]
     # precedence: the tags below override what the digits say
     cat[~np.isin(c, target_classes)] = _CAT["other_class"]
     if not decode_sketchy:
@@ -241,9 +243,10 @@ def _align_lidar(frame_times: np.ndarray, lidar_times: np.ndarray, max_dt: float
 
 
 def _name_parts(path: Path) -> tuple[str | None, str | None]:
-    """Split and scenario from ``scenario-xx_..._split.h5`` (split also from the parent folder)."""
+    """Split (from the parent folder, else ``..._split.h5``) and scenario (``scenario-xx_...``)."""
     tokens = path.stem.split("_")
-    split = tokens[-1] if tokens[-1] in _SPLITS else (path.parent.name if path.parent.name in _SPLITS else None)
+    # the folder first: the dataset's README lists files named *_train.h5 inside virtual/val/
+    split = path.parent.name if path.parent.name in _SPLITS else (tokens[-1] if tokens[-1] in _SPLITS else None)
     layout = tokens[0] if tokens[0].startswith("scenario-") else None
     return split, layout
 
@@ -311,7 +314,8 @@ def _read_file(path: Path, config: GhostConfig) -> Sequence:
         "time_unit": unit,
         "lidar_max_dt_s": max_dt,
         "mount_residual_m": residual,
-        "sensor_mounts": {**{s: list(RADAR_MOUNTS[s]) for s in SENSORS}, "lidar": list(LIDAR_MOUNT)},
+        "sensor_mounts": np.array([[RADAR_MOUNTS[s][0], RADAR_MOUNTS[s][1], RADAR_MOUNTS[s][3]] for s in SENSORS]),
+        "lidar_mount": np.array(LIDAR_MOUNT),
     }
     if "instance_id" in radar.dtype.names:
         extra["instance_id"] = _column(radar, "instance_id", _INT, where)[order].astype(np.int64)

@@ -174,6 +174,7 @@ def _read_sequence(folder: Path, config: RadarScenesConfig) -> Sequence:
     mounts = _read_mounts(folder)
     if mounts is not None:
         seq.extra["sensor_mounts"] = mounts
+        seq.extra["sensor"] = seq.extra["sensor_id"].astype(np.int64) - 1
     if config.load_images:
         first_keys = [keys[scans[i]] for i in frame_first]
         names = [meta["scenes"][k].get("image_name") for k in first_keys]

@@ -33,7 +33,9 @@ def test_a_surface_point_hidden_behind_another_wall_is_not_labelled():
     # a point near the frontal wall but seen through the left wall: occluded, so not 1st surface
     xy = np.array([[5.9, 3.2]])
     walls = np.vstack([WALLS, [[4.0, 2.0, 4.0, 5.0]]])  # a wall between the radar and the point
-    assert label_frame(xy, np.zeros(1), np.zeros(2), walls, np.zeros((0, 2)))[0] != 4
+    # behind the added wall instead: mirrored across x = 4 it lands at (2.1, 3.2), 0.45 m from the
+    # left wall, so the rule calls it a 3rd-bounce surface point
+    assert label_frame(xy, np.zeros(1), np.zeros(2), walls, np.zeros((0, 2)))[0] == 5
 
 
 def test_second_bounce_appears_beyond_the_pedestrian():
@@ -100,3 +102,28 @@ def test_label_sequence_labels_the_frames_with_a_scan():
     assert labelled.tolist() == [True] * 3 + [False] * 3
     with pytest.raises(ValueError, match="hand: the sequence has no lidar"):
         label_sequence(Sequence(**{**seq.__dict__, "lidar_offsets": None, "lidar_points": None}))
+
+
+def test_points_of_a_mounted_radar_in_the_car_frame_are_labelled_from_that_radar():
+    from nlos.autolabel import label_sequence
+    from nlos.datasets import Sequence
+    from sim.geometry import to_world
+
+    # the scene of test_each_rule_gives_its_class, seen by a radar mounted at (3.7, 0.66), 30 deg
+    # left, with every point, wall, lidar return and pedestrian given in the car frame
+    mount = np.array([3.7, 0.66, np.radians(30.0)])
+    rng = np.random.default_rng(2)
+    scan = np.vstack([np.column_stack([w[:2] + t[:, None] * (w[2:] - w[:2]), rng.uniform(0.0, 1.0, len(t))])
+                      for w in WALLS for t in [np.linspace(0, 1, 600)]])
+    scan[:, :2] = to_world(scan[:, :2], mount[:2], mount[2])
+    xy = np.array([[6.0, 0.5], [2.0, 2.75], [10.0, 2.75], [3.05, -1.0], [7.5, 5.0]])
+    peds = to_world(np.array([[3.0, -1.0], [4.5, 5.0]]), mount[:2], mount[2])
+    pts = np.column_stack([to_world(xy, mount[:2], mount[2]), [0.0, 0.0, 0.0, 1.2, 0.9], np.zeros(5)])
+    seq = Sequence(name="car", ego=None, split=None, layout=None, time=np.array([0.0]), offsets=np.array([0, 5]),
+                   points=pts, labels=np.zeros(5, dtype=np.int64), odometry=None, pose=None,
+                   radar_mount=np.zeros(3), ped_position=peds[None], lidar_offsets=np.array([0, len(scan)]),
+                   lidar_points=scan, extra={"sensor": np.ones(5, dtype=np.int64),
+                                             "sensor_mounts": np.array([[0.0, 0.0, 0.0], mount])})
+    # row 0, a radar at the car's origin, would miss the hidden pedestrian's 3rd bounce
+    labels, _ = label_sequence(seq)
+    assert labels.tolist() == [4, 4, 5, 1, 3]

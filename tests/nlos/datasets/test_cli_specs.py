@@ -53,6 +53,8 @@ def test_stats_reads_every_kind(specs, kind, capsys):
     unknown = sum(int((s.labels < 0).sum()) for s in sequences)
     assert report["frames"] == sum(s.n_frames for s in sequences)
     assert (report["points"], report["unlabelled_points"]) == (n_points - unknown, unknown)
+    for reason, n in report["ignored_by_reader"].items():
+        assert n == sum(s.extra["ignored"][reason] for s in sequences)
     assert main(["stats", specs[kind]]) == 0
     assert "sequences" in capsys.readouterr().out
 
@@ -81,3 +83,24 @@ def test_a_camera_model_on_camera_less_data_is_a_clear_error(specs, tmp_path, ca
     config.write_text(RADAR_ONLY.split("use_camera")[0])
     assert main(["train", "--data", specs["ghost"], "--out", str(tmp_path / "run"), "--config", str(config)]) == 2
     assert "no calibrated camera images" in capsys.readouterr().err
+
+
+def test_reader_configuration_from_a_file_reaches_the_reader(specs, tmp_path, capsys):
+    from test_rosbag import TOPICS
+
+    good = tmp_path / "bag.toml"
+    good.write_text(f'camera_topic = "{TOPICS["camera"]}"\nodometry_topic = "{TOPICS["odometry"]}"\nradar_xy = [1.5, 0.2]\n')
+    from nlos.datasets import load_source_config
+
+    cfg = load_source_config(specs["rosbag"], good)
+    seq = open_dataset(specs["rosbag"], config=cfg)[0]
+    assert seq.images is not None and seq.odometry is not None and seq.radar_mount[:2].tolist() == [1.5, 0.2]
+    missing = tmp_path / "missing.toml"
+    missing.write_text('radar_topic = "/nothing"\n')
+    assert main(["stats", specs["rosbag"], "--source-config", str(missing)]) == 2
+    assert "/nothing" in capsys.readouterr().err
+    typo = tmp_path / "typo.toml"
+    typo.write_text('radar_topik = "/x"\n')
+    assert main(["stats", specs["rosbag"], "--source-config", str(typo)]) == 2
+    err = capsys.readouterr().err
+    assert "typo.toml" in err and "radar_topik" in err

@@ -72,7 +72,8 @@ def _basic(virtual=False) -> np.ndarray:
 LABEL_TABLE = [
     (0, {}, 0), (-1, {}, -1), (-2, {}, -1),
     (1111, {}, 1), (1011, {}, 1),  # main / other pedestrian, real
-    (1112, {}, 2), (1122, {}, 2), (1132, {}, 2), (1102, {}, 2),  # 2nd order of any type
+    (1112, {}, 2), (1122, {}, 2), (1132, {}, 2),  # 2nd order of type 1, 2 or either
+    (1102, {}, -1), (1102, {"undecided": 0}, 0), (1101, {"undecided": 0}, 0),  # T = 0: undecided
     (1124, {}, 3),  # type 2 third order
     (1114, {}, -1), (1134, {}, -1), (1104, {}, -1),  # other third order
     (1113, {}, -1), (1126, {}, -1), (1100, {}, -1), (1000, {}, -1),  # ambiguous / undecided
