@@ -34,7 +34,7 @@ from .data import FrameDataset, camera_rays, collate
 from .datasets import Sequence, open_dataset
 from .labels import radar_poses, radar_velocity
 from .metrics import LocalizationScore, early_detection, reflector_errors
-from .model import FusionModel
+from .model import FusionModel, count_parameters, macs_per_frame
 from .train import HELD_OUT, QUICK, TrainConfig, ablation_configs, load_run, train, uses_camera
 from .tracer import SOURCE_MIRRORED, TracerConfig, trace, trace_with_walls
 
@@ -50,7 +50,8 @@ class BenchConfig:
     baselines and the ablations train with their own epochs and frame strides, the ablations with
     ``ablation_model`` (default: the main configuration) as the paper's simplified setup; ``gate``: matching distance (m) of the localization;
     ``min_points``: a pedestrian is scored in a frame when the radar returned at least this many
-    points from it (fewer cannot form a cluster for any method)."""
+    points from it (fewer cannot form a cluster for any method), and counts as directly observed
+    (early detection) from the first frame with this many 1st-bounce points."""
 
     scenarios: int | None = 16
     seed: int = 0
@@ -156,7 +157,7 @@ def localize(model: FusionModel, cfg: TrainConfig, sequences: list[Sequence], be
     methods = ("proposed", "fixed_geometry", "scheiner", "park")
     scores = {m: {e: LocalizationScore(bench.gate) for e in EGOS} for m in methods}
     reflect = {e: {"B1": ([], []), "B2": ([], [])} for e in EGOS}
-    first_direct, first_located = {}, {}
+    first_direct, first_located, emerging = {}, {}, {}
     learn_s, trace_s = [], []
     kept: list[_Frame] = []
     fallback: list[_Frame] = []
@@ -205,9 +206,15 @@ def localize(model: FusionModel, cfg: TrainConfig, sequences: list[Sequence], be
                 for p in matched:
                     if nlos[p] and observed[p]:
                         first_located.setdefault((seq.name, p), seq.time[k])
+        # directly observed: as many 1st-bounce points as any localizer needs for a cluster (a
+        # single limb return past a wall end is not yet an observation a LOS detector could use)
         for p in range(len(truth)):
-            if np.any((inst == p) & (lab == 1)):
+            direct = np.sum((inst == p) & (lab == 1)) >= bench.min_points
+            if direct:
                 first_direct.setdefault((seq.name, p), seq.time[k])
+            # early detection is about pedestrians stepping out: hidden when the radar first sees them
+            if observed[p]:
+                emerging.setdefault((seq.name, p), bool(nlos[p]) and not direct)
         mir = est.source == SOURCE_MIRRORED
         rpe, rae = reflector_errors(est.reflector_point[mir], est.reflector_normal[mir], est.cluster[mir], walls)
         if seq.layout in reflect[seq.ego]:
@@ -223,7 +230,7 @@ def localize(model: FusionModel, cfg: TrainConfig, sequences: list[Sequence], be
         "reflectors": {e: {lay: {"rpe_m": float(np.mean(v[0])) if v[0] else float("nan"),
                                  "rae_deg": float(np.mean(v[1])) if v[1] else float("nan"),
                                  "reflectors": len(v[0])} for lay, v in d.items()} for e, d in reflect.items()},
-        "early": early_detection(first_direct, first_located),
+        "early": early_detection(first_direct, {key: t for key, t in first_located.items() if emerging.get(key)}),
         "runtime_ms": {"learning": 1e3 * float(np.mean(learn_s)), "tracing": 1e3 * float(np.mean(trace_s))},
         "frames": kept + fallback,
     }
@@ -242,7 +249,7 @@ def _figure(path: Path, frame: _Frame, cfg: TrainConfig, title: str) -> None:
     from sim.raytrace import LABEL_NAMES
 
     bev = cfg.data.bev
-    fig, axes = plt.subplots(1, 4, figsize=(20, 6))
+    fig, axes = plt.subplots(1, 4, figsize=(20, 5.2), layout="constrained")
 
     def base(ax, name):
         ax.set_title(name)
@@ -304,8 +311,23 @@ def _macro(r: dict, key: str) -> float:
     return float(np.mean([r["per_class"][str(c)][key] for c in range(6) if r["per_class"][str(c)]["support"] > 0]))
 
 
-def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None, progress: Callable | None = None, log=print) -> dict:
-    """The whole evaluation; returns the summary (also written to ``out/summary.json``)."""
+def _finished(run: Path, cfg: TrainConfig) -> bool:
+    """Whether ``run`` holds a completed training of exactly this configuration."""
+    try:
+        same = json.loads((run / "config.json").read_text()) == json.loads(json.dumps(to_dict(cfg)))
+        epochs = sum(1 for line in (run / "metrics.jsonl").read_text().splitlines() if line.strip())
+    except (OSError, ValueError):
+        return False
+    return same and epochs == cfg.epochs and (run / "best.pt").exists()
+
+
+def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None, progress: Callable | None = None, log=print,
+              reuse: bool = False) -> dict:
+    """The whole evaluation; returns the summary (also written to ``out/summary.json``).
+
+    ``reuse``: runs under ``out/runs`` that finished with the same configuration are loaded instead
+    of trained again (an interrupted bench resumes; changed scoring re-runs in minutes).
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     wrap = progress or (lambda it, total, desc: it)
@@ -326,9 +348,17 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
 
     def fit(name: str, tcfg: TrainConfig) -> tuple[torch.nn.Module, TrainConfig, dict]:
         t = time.perf_counter()
-        summary = train(sequences, out / "runs" / name, tcfg, progress=lambda it, total, desc: wrap(it, total=total, desc=f"{name} {desc}"),
-                        log=lambda msg: log(f"[{name}] {msg}"))
-        model, loaded, _ = load_run(out / "runs" / name)
+        run = out / "runs" / name
+        if reuse and _finished(run, tcfg):
+            model, loaded, meta = load_run(run)
+            train_set = FrameDataset([s for s in sequences if s.split not in HELD_OUT], loaded.data, use_camera=uses_camera(loaded))
+            summary = {"held_out": meta["metrics"], "params": count_parameters(model),
+                       "macs_per_frame": macs_per_frame(model, collate([train_set[i] for i in range(2)]))}
+            log(f"[{name}] reusing the finished run {run} (best epoch {meta['epoch']})")
+        else:
+            summary = train(sequences, run, tcfg, progress=lambda it, total, desc: wrap(it, total=total, desc=f"{name} {desc}"),
+                            log=lambda msg: log(f"[{name}] {msg}"))
+            model, loaded, _ = load_run(run)
         stages[f"train_{name}_s"] = time.perf_counter() - t
         return model, loaded, summary
 

@@ -291,7 +291,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from .bench import FULL_BENCH, QUICK_BENCH, run_bench
 
     cfg = FULL_BENCH if args.full else QUICK_BENCH
-    summary = run_bench(args.out, cfg, data=args.data,
+    summary = run_bench(args.out, cfg, data=args.data, reuse=args.reuse,
                         progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=False))
     print((Path(args.out) / "tables.md").read_text())
     loc, rt = summary["localization"], summary["runtime_ms"]
@@ -382,6 +382,8 @@ def build_parser() -> argparse.ArgumentParser:
     size.add_argument("--full", action="store_true", help="the paper-sized split and the default model")
     p.add_argument("--out", default="results", help="output directory (default: results/)")
     p.add_argument("--data", help="an existing dataset directory (default: OUT/data, generated when missing)")
+    p.add_argument("--reuse", action="store_true",
+                   help="keep the runs in OUT/runs that finished with the same configuration (resume, re-score)")
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("stats", help="the realism report of a dataset beside the paper's figures")

@@ -54,3 +54,9 @@ def test_bench_writes_every_table_summary_and_figure(tiny_dataset, tmp_path):
     for fig in s["figures"]:
         assert (out / fig).read_bytes()[:4] == b"\x89PNG"
     assert summary["runtime_ms"]["total"] == pytest.approx(s["runtime_ms"]["total"])
+    # a second run keeps the finished runs: the same point figures, no training
+    messages = []
+    again = run_bench(tmp_path / "out", cfg, data=tiny_dataset, log=messages.append, reuse=True)
+    assert sum("reusing the finished run" in m for m in messages) == 3 + len(s["ablations"])  # model, 2 baselines
+    assert not any("epoch 1:" in m for m in messages)
+    assert again["points"] == summary["points"] and again["model"] == summary["model"]
