@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import hashlib
 import json
 import math
 import sys
@@ -35,7 +36,7 @@ from .datasets import Sequence, open_dataset
 from .labels import radar_poses, radar_velocity
 from .metrics import LocalizationScore, early_detection, reflector_errors
 from .model import FusionModel, count_parameters, macs_per_frame
-from .train import HELD_OUT, QUICK, TrainConfig, ablation_configs, load_run, train, uses_camera
+from .train import HELD_OUT, QUICK, TRAIN_SPLITS, TrainConfig, ablation_configs, load_run, train, uses_camera
 from .tracer import SOURCE_MIRRORED, TracerConfig, trace, trace_with_walls
 
 __all__ = ["BenchConfig", "QUICK_BENCH", "FULL_BENCH", "run_bench"]
@@ -311,10 +312,12 @@ def _macro(r: dict, key: str) -> float:
     return float(np.mean([r["per_class"][str(c)][key] for c in range(6) if r["per_class"][str(c)]["support"] > 0]))
 
 
-def _finished(run: Path, cfg: TrainConfig) -> bool:
-    """Whether ``run`` holds a completed training of exactly this configuration."""
+def _finished(run: Path, cfg: TrainConfig, data: str) -> bool:
+    """Whether ``run`` holds a completed training of exactly this configuration on this data
+    (``data``: the fingerprint the bench wrote beside the run)."""
     try:
         same = json.loads((run / "config.json").read_text()) == json.loads(json.dumps(to_dict(cfg)))
+        same = same and (run / "data.txt").read_text() == data
         epochs = sum(1 for line in (run / "metrics.jsonl").read_text().splitlines() if line.strip())
     except (OSError, ValueError):
         return False
@@ -325,8 +328,8 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
               reuse: bool = False) -> dict:
     """The whole evaluation; returns the summary (also written to ``out/summary.json``).
 
-    ``reuse``: runs under ``out/runs`` that finished with the same configuration are loaded instead
-    of trained again (an interrupted bench resumes; changed scoring re-runs in minutes).
+    ``reuse``: runs under ``out/runs`` that finished with the same configuration on the same data
+    (manifest) are loaded instead of trained again (an interrupted bench resumes; changed scoring re-runs in minutes).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -345,19 +348,22 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
     sequences = open_dataset(data)
     quality = realism_report(seq.recording() for seq in sequences)
     held = [s for s in sequences if s.split in HELD_OUT]
+    # the manifest lists every scenario with its seed and configuration hash: the data's identity
+    fingerprint = hashlib.sha256((data / "manifest.json").read_bytes()).hexdigest()
 
     def fit(name: str, tcfg: TrainConfig) -> tuple[torch.nn.Module, TrainConfig, dict]:
         t = time.perf_counter()
         run = out / "runs" / name
-        if reuse and _finished(run, tcfg):
+        if reuse and _finished(run, tcfg, fingerprint):
             model, loaded, meta = load_run(run)
-            train_set = FrameDataset([s for s in sequences if s.split not in HELD_OUT], loaded.data, use_camera=uses_camera(loaded))
+            train_set = FrameDataset([s for s in sequences if s.split in TRAIN_SPLITS], loaded.data, use_camera=uses_camera(loaded))
             summary = {"held_out": meta["metrics"], "params": count_parameters(model),
-                       "macs_per_frame": macs_per_frame(model, collate([train_set[i] for i in range(2)]))}
+                       "macs_per_frame": macs_per_frame(model, collate([train_set[i] for i in range(min(2, len(train_set)))]))}
             log(f"[{name}] reusing the finished run {run} (best epoch {meta['epoch']})")
         else:
             summary = train(sequences, run, tcfg, progress=lambda it, total, desc: wrap(it, total=total, desc=f"{name} {desc}"),
                             log=lambda msg: log(f"[{name}] {msg}"))
+            (run / "data.txt").write_text(fingerprint)
             model, loaded, _ = load_run(run)
         stages[f"train_{name}_s"] = time.perf_counter() - t
         return model, loaded, summary

@@ -60,3 +60,22 @@ def test_bench_writes_every_table_summary_and_figure(tiny_dataset, tmp_path):
     assert sum("reusing the finished run" in m for m in messages) == 3 + len(s["ablations"])  # model, 2 baselines
     assert not any("epoch 1:" in m for m in messages)
     assert again["points"] == summary["points"] and again["model"] == summary["model"]
+
+
+def test_a_run_is_reused_only_when_finished_on_the_same_config_and_data(tmp_path):
+    from nlos.bench import _finished
+    from sim.schema import to_dict
+
+    cfg = TrainConfig(epochs=2)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps(to_dict(cfg)))
+    (run / "metrics.jsonl").write_text('{"epoch": 1}\n{"epoch": 2}\n')
+    (run / "best.pt").write_bytes(b"")
+    (run / "data.txt").write_text("abc")
+    assert _finished(run, cfg, "abc")
+    assert not _finished(run, cfg, "abd")
+    assert not _finished(run, dataclasses.replace(cfg, lr=1e-4), "abc")
+    assert not _finished(run, dataclasses.replace(cfg, epochs=3), "abc")
+    (run / "data.txt").unlink()
+    assert not _finished(run, cfg, "abc")
