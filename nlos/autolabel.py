@@ -201,27 +201,25 @@ def label_sequence(seq: Sequence, cfg: AutolabelConfig = AutolabelConfig()) -> t
         raise ValueError(f"{seq.name}: the sequence has no lidar scans to label from")
     labels = np.full(len(seq.points), -1, dtype=np.int64)
     ego = seq.pose if seq.pose is not None else seq.odometry
-    poses = radar_poses(ego, seq.radar_mount) if ego is not None else np.zeros((seq.n_frames, 3))
-    dt = float(np.median(np.diff(seq.time))) if seq.n_frames > 1 else 0.1
+    if ego is None:
+        ego = np.zeros((seq.n_frames, 3))
     if "sensor" in seq.extra:
         sensor, mounts = np.asarray(seq.extra["sensor"]), np.asarray(seq.extra["sensor_mounts"], dtype=np.float64)
     else:
         sensor, mounts = np.zeros(len(seq.points), dtype=np.int64), np.zeros((1, 3))
+    # each radar's own trajectory, so its velocity includes the lever arm of the car's yaw rate
+    radar = radar_poses(ego, seq.radar_mount)
+    tracks = [radar_poses(radar, m) for m in mounts]
     for k in np.nonzero(np.diff(seq.lidar_offsets) > 0)[0]:
         sl = seq.frame(k)
         walls = extract_walls(seq.lidar_points[seq.lidar_offsets[k]:seq.lidar_offsets[k + 1]], cfg)
-        peds = np.zeros((0, 2))
-        if seq.ped_position is not None:
-            world = seq.ped_position[k].astype(np.float64)
-            peds = to_local(world[np.isfinite(world).all(axis=1)], poses[k, :2], poses[k, 2])
+        world = np.zeros((0, 2)) if seq.ped_position is None else seq.ped_position[k].astype(np.float64)
+        world = world[np.isfinite(world).all(axis=1)]
         pts = seq.points[sl].astype(np.float64)
-        velocity = radar_velocity(poses, int(k), dt)
         for s in np.unique(sensor[sl]):
-            rows = sl.start + np.nonzero(sensor[sl] == s)[0]
-            at, yaw = mounts[s, :2], mounts[s, 2]
-            w = to_local(walls.reshape(-1, 2), at, yaw).reshape(-1, 4)
-            # the sensor's velocity: the car's, turned into its boresight (yaw rate neglected)
-            v = to_local(velocity[None], np.zeros(2), yaw)[0]
-            labels[rows] = label_frame(to_local(pts[rows - sl.start, :2], at, yaw), pts[rows - sl.start, 2], v, w,
-                                       to_local(peds, at, yaw), cfg)
+            mine = sensor[sl] == s
+            at, yaw, track = mounts[s, :2], mounts[s, 2], tracks[s]
+            labels[sl.start + np.nonzero(mine)[0]] = label_frame(
+                to_local(pts[mine, :2], at, yaw), pts[mine, 2], radar_velocity(track, int(k), seq.time),
+                to_local(walls.reshape(-1, 2), at, yaw).reshape(-1, 4), to_local(world, track[k, :2], track[k, 2]), cfg)
     return labels, labels >= 0

@@ -184,7 +184,7 @@ def localize(model: FusionModel, cfg: TrainConfig, sequences: list[Sequence], be
         pose = seq.extra["radar_pose"][k]
         walls, normals = _walls_in_radar(seq, pose)
         odo_poses = radar_poses(seq.odometry, seq.radar_mount)
-        v = radar_velocity(odo_poses, k, float(np.median(np.diff(seq.time))) if seq.n_frames > 1 else 0.1)
+        v = radar_velocity(odo_poses, k, seq.time)
         if si not in rays_cache:
             rays_cache[si] = camera_rays(seq, 4) if seq.images is not None else None
         results = {
@@ -312,6 +312,13 @@ def _macro(r: dict, key: str) -> float:
     return float(np.mean([r["per_class"][str(c)][key] for c in range(6) if r["per_class"][str(c)]["support"] > 0]))
 
 
+def _nan_for_none(x):
+    """Checkpoint metrics with the NaNs that JSON stored as null back, as a fresh run has them."""
+    if isinstance(x, dict):
+        return {k: _nan_for_none(v) for k, v in x.items()}
+    return float("nan") if x is None else x
+
+
 def _finished(run: Path, cfg: TrainConfig, data: str) -> bool:
     """Whether ``run`` holds a completed training of exactly this configuration on this data
     (``data``: the fingerprint the bench wrote beside the run)."""
@@ -321,7 +328,11 @@ def _finished(run: Path, cfg: TrainConfig, data: str) -> bool:
         epochs = sum(1 for line in (run / "metrics.jsonl").read_text().splitlines() if line.strip())
     except (OSError, ValueError):
         return False
-    return same and epochs == cfg.epochs and (run / "best.pt").exists()
+    if not (same and epochs == cfg.epochs and (run / "best.pt").exists()):
+        return False
+    # the checkpoint itself must come from this configuration (a retraining may have died early)
+    saved = torch.load(run / "best.pt", weights_only=True).get("config")
+    return json.loads(json.dumps(saved)) == json.loads(json.dumps(to_dict(cfg)))
 
 
 def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None, progress: Callable | None = None, log=print,
@@ -357,7 +368,7 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
         if reuse and _finished(run, tcfg, fingerprint):
             model, loaded, meta = load_run(run)
             train_set = FrameDataset([s for s in sequences if s.split in TRAIN_SPLITS], loaded.data, use_camera=uses_camera(loaded))
-            summary = {"held_out": meta["metrics"], "params": count_parameters(model),
+            summary = {"held_out": _nan_for_none(meta["metrics"]), "params": count_parameters(model),
                        "macs_per_frame": macs_per_frame(model, collate([train_set[i] for i in range(min(2, len(train_set)))]))}
             log(f"[{name}] reusing the finished run {run} (best epoch {meta['epoch']})")
         else:

@@ -266,10 +266,11 @@ def _cmd_ablate(args: argparse.Namespace) -> int:
     from .train import ablation_configs, load_train_config, train
 
     base = load_train_config(args.config, quick=args.quick)
+    sequences = _open(args)
     rows = {}
     for name, cfg in ablation_configs(base, args.which).items():
         print(f"== {name}")
-        summary = train(args.data, Path(args.out) / name, cfg,
+        summary = train(sequences, Path(args.out) / name, cfg,
                         progress=lambda it, total, desc: tqdm(it, total=total, desc=f"{name} {desc}", leave=False))
         rows[name] = summary["held_out"]
     out = Path(args.out) / "ablations.json"
@@ -369,7 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("ablate", help="train the ablation variants (supp. Tables 4 and 6)")
-    p.add_argument("--data", required=True)
+    _data_arguments(p)
     p.add_argument("--out", required=True)
     p.add_argument("--which", nargs="+", default=["table4", "table6"], choices=["table4", "table6"])
     p.add_argument("--config")

@@ -22,15 +22,15 @@ def radar_poses(ego_poses: np.ndarray, mount: np.ndarray) -> np.ndarray:
     return np.column_stack([x, y, ego_poses[:, 2] + mount[2]])
 
 
-def radar_velocity(poses: np.ndarray, k: int, dt: float) -> np.ndarray:
-    """Radar velocity (2,) in its own frame at frame ``k`` from radar poses (F, 3), m/s (backward
-    difference; forward at the first frame, zero for a single frame)."""
+def radar_velocity(poses: np.ndarray, k: int, time: np.ndarray) -> np.ndarray:
+    """Radar velocity (2,) in its own frame at frame ``k`` from radar poses (F, 3) and frame times
+    (F,) s, m/s (backward difference; forward at the first frame, zero for a single frame)."""
     j = max(k - 1, 0)
     if j == k:
         j, k = k, min(k + 1, len(poses) - 1)
-    if j == k:
+    if j == k or not time[k] > time[j]:
         return np.zeros(2)
-    v = (poses[k, :2] - poses[j, :2]) / ((k - j) * dt)
+    v = (poses[k, :2] - poses[j, :2]) / (time[k] - time[j])
     c, s = np.cos(poses[k, 2]), np.sin(poses[k, 2])
     return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]])
 

@@ -119,6 +119,7 @@ def realism_report(recordings: Iterable[Recording]) -> dict:
     """The report over recordings; per-ego figures are NaN where a condition has no frames."""
     counts = {"static": np.zeros(6), "dynamic": np.zeros(6)}
     frames = {"static": 0, "dynamic": 0}
+    every = {"static": 0, "dynamic": 0}  # points of any label, unknown ones too
     cov = {"static": [], "dynamic": []}
     conc = {"static": [], "dynamic": []}
     total, n_frames, n_scen, unknown = np.zeros(6), 0, 0, 0
@@ -133,6 +134,7 @@ def realism_report(recordings: Iterable[Recording]) -> dict:
         if r.ego not in counts:
             continue
         counts[r.ego] += c
+        every[r.ego] += len(r.labels)
         frames[r.ego] += n
         if r.reflectors is None or r.reflector_normal is None:
             continue
@@ -157,7 +159,7 @@ def realism_report(recordings: Iterable[Recording]) -> dict:
         "points": int(total.sum()),
         "unlabelled_points": unknown,
         "points_per_frame": float((total.sum() + unknown) / n_frames) if n_frames else float("nan"),
-        "points_per_frame_by_ego": {e: float(counts[e].sum() / frames[e]) if frames[e] else float("nan") for e in counts},
+        "points_per_frame_by_ego": {e: float(every[e] / frames[e]) if frames[e] else float("nan") for e in counts},
         "class_share": {str(i): float(total[i] / total.sum()) if total.sum() else float("nan") for i in range(6)},
         "clutter_ratio": {e: ratio(counts[e]) for e in counts},
         "surface_coverage": {e: mean(cov[e]) for e in cov},

@@ -6,13 +6,14 @@
 ``radarscenes``: RadarScenes sequences; ``rosbag``: ROS1 ``.bag`` files or ROS2 bag folders), or a
 plain path (synthetic).
 
-Recordings that come without a split name (RadarScenes, ROS bags) are split deterministically so
-that training and held-out scoring work on them too: in name order every fifth is ``val``, the
+Recordings that come without a split name (ROS bags) are split deterministically so that training
+and held-out scoring work on them too: by a hash of the name, about one in five is ``val``, the
 others ``train``.
 """
 
 from __future__ import annotations
 
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -70,7 +71,7 @@ def load_source_config(spec: str | Path, path: str | Path | None) -> Any:
         raise DatasetError(f"{path}: {err}") from err
 
 
-def _read(kind: str, path: Path, config: Any) -> list[Sequence]:
+def _read(kind: str, path: Path, config: Any, splits: tuple[str, ...] | None) -> list[Sequence]:
     if kind == "ghost":
         from .ghost import read_ghost
 
@@ -85,7 +86,8 @@ def _read(kind: str, path: Path, config: Any) -> list[Sequence]:
         return read_rosbag(path, config or RosbagConfig())
     from .synthetic import read_synthetic
 
-    return read_synthetic(path)
+    # the synthetic reader filters before loading, which spares the camera arrays of other splits
+    return read_synthetic(path, splits)
 
 
 def open_dataset(spec: str | Path, splits: tuple[str, ...] | None = None, config: Any = None) -> list[Sequence]:
@@ -96,10 +98,11 @@ def open_dataset(spec: str | Path, splits: tuple[str, ...] | None = None, config
     sequence is left.
     """
     kind, path = parse_spec(spec)
-    sequences = _read(kind, path, config)
-    unsplit = sorted((s for s in sequences if s.split is None), key=lambda s: s.name)
-    for i, s in enumerate(unsplit):
-        s.split = "val" if i % 5 == 4 else "train"
+    sequences = _read(kind, path, config, splits)
+    for s in sequences:
+        if s.split is None:
+            # a hash of the name: a recording keeps its split when others are added or removed
+            s.split = "val" if zlib.crc32(s.name.encode()) % 5 == 4 else "train"
     if splits is not None:
         sequences = [s for s in sequences if s.split in splits]
     if not sequences:

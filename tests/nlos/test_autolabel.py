@@ -127,3 +127,21 @@ def test_points_of_a_mounted_radar_in_the_car_frame_are_labelled_from_that_radar
     # row 0, a radar at the car's origin, would miss the hidden pedestrian's 3rd bounce
     labels, _ = label_sequence(seq)
     assert labels.tolist() == [4, 4, 5, 1, 3]
+
+
+def test_a_turning_car_moves_its_mounted_radar():
+    from nlos.autolabel import label_sequence
+    from nlos.datasets import Sequence
+
+    # the car turns on the spot at 0.5 rad/s; its radar, 3.7 m ahead of the rear axle, moves
+    # sideways at 1.85 m/s, so a wall point abeam of the radar approaches it at 1.85 m/s
+    t = np.linspace(-10.0, 10.0, 800)
+    scan = np.column_stack([t, np.full_like(t, 2.75), np.linspace(0.0, 1.0, len(t))])
+    pts = np.array([[3.7, 2.75, 0.5 * 3.7, 0.0]] * 2)
+    seq = Sequence(name="turn", ego="dynamic", split=None, layout=None, time=np.array([0.0, 0.1]),
+                   offsets=np.array([0, 1, 2]), points=pts, labels=np.zeros(2, dtype=np.int64), odometry=None,
+                   pose=np.array([[0.0, 0.0, -0.05], [0.0, 0.0, 0.0]]), radar_mount=np.zeros(3),
+                   lidar_offsets=np.array([0, 0, len(scan)]), lidar_points=scan,
+                   extra={"sensor": np.zeros(2, dtype=np.int64), "sensor_mounts": np.array([[3.7, 0.0, 0.0]])})
+    labels, labelled = label_sequence(seq)
+    assert labelled.tolist() == [False, True] and labels[1] == 4

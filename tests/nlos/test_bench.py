@@ -7,6 +7,7 @@ import dataclasses
 import json
 
 import pytest
+import torch
 
 from nlos.bench import BenchConfig, run_bench
 from nlos.bev import BevConfig
@@ -71,11 +72,15 @@ def test_a_run_is_reused_only_when_finished_on_the_same_config_and_data(tmp_path
     run.mkdir()
     (run / "config.json").write_text(json.dumps(to_dict(cfg)))
     (run / "metrics.jsonl").write_text('{"epoch": 1}\n{"epoch": 2}\n')
-    (run / "best.pt").write_bytes(b"")
+    torch.save({"config": to_dict(cfg)}, run / "best.pt")
     (run / "data.txt").write_text("abc")
     assert _finished(run, cfg, "abc")
     assert not _finished(run, cfg, "abd")
     assert not _finished(run, dataclasses.replace(cfg, lr=1e-4), "abc")
     assert not _finished(run, dataclasses.replace(cfg, epochs=3), "abc")
+    # a retraining with another configuration that died before its first checkpoint
+    torch.save({"config": to_dict(dataclasses.replace(cfg, lr=1e-4))}, run / "best.pt")
+    assert not _finished(run, cfg, "abc")
+    torch.save({"config": to_dict(cfg)}, run / "best.pt")
     (run / "data.txt").unlink()
     assert not _finished(run, cfg, "abc")

@@ -75,3 +75,14 @@ def test_pseudo_ground_truth_is_elongated_along_a_straight_wall_not_across():
     # cell values agree with Eq. 13 evaluated point by point
     for i, j in [(row, col), (row + 2, col), (row - 3, col + 4), (row, np.argmin(np.abs(ys - 3.5)))]:
         assert m[i, j] == pytest.approx(_eq13((xs[i], ys[j]), xy, tangent, 0.6, 0.15), abs=1e-5)
+
+
+def test_radar_velocity_uses_the_frame_times_across_a_dropped_frame():
+    from nlos.labels import radar_velocity
+
+    time = np.array([0.0, 0.1, 0.3])  # frame 2 comes after a dropped one
+    yaw = np.pi / 2  # driving along +y, so the velocity is along the radar's own +x
+    poses = np.column_stack([np.zeros(3), 2.0 * time, np.full(3, yaw)])
+    np.testing.assert_allclose(radar_velocity(poses, 2, time), [2.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(radar_velocity(poses, 0, time), [2.0, 0.0], atol=1e-12)
+    assert radar_velocity(poses[:1], 0, time[:1]).tolist() == [0.0, 0.0]

@@ -188,3 +188,6 @@ def test_unknown_labels_and_walls_count_apart():
     alone = realism_report([static])
     assert r["class_share"] == alone["class_share"]
     assert r["surface_coverage"]["static"] == alone["surface_coverage"]["static"]
+    # a recording with an ego but no known labels still counts its points per frame
+    blind = dataclasses.replace(unlabelled, ego="dynamic")
+    assert realism_report([blind])["points_per_frame_by_ego"]["dynamic"] == pytest.approx(7 / 2)

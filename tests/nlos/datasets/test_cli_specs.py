@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import zlib
+from pathlib import Path
 
 import pytest
 from test_ghost import _basic, _lidar, _write
@@ -61,9 +63,13 @@ def test_stats_reads_every_kind(specs, kind, capsys):
 
 def test_splits_of_the_source_or_a_deterministic_one(specs):
     assert [s.split for s in open_dataset(specs["radarscenes"])] == ["train"] * 3 + ["val"]
-    # bags carry no split: every fifth in name order is held out
+    # bags carry no split: a hash of the name holds about one in five out, whatever else is there
+    bags = Path(specs["rosbag"].removeprefix("rosbag:"))
     splits = {s.name: s.split for s in open_dataset(specs["rosbag"])}
-    assert splits == {f"drive_{i}.bag": "val" if i == 4 else "train" for i in range(5)}
+    assert splits == {f"drive_{i}.bag": "val" if zlib.crc32(f"drive_{i}.bag".encode()) % 5 == 4 else "train"
+                      for i in range(5)}
+    (bags / "drive_0.bag").unlink()
+    assert {s.name: s.split for s in open_dataset(specs["rosbag"])} == {k: v for k, v in splits.items() if k != "drive_0.bag"}
 
 
 def test_train_and_evaluate_on_radarscenes(specs, tmp_path, capsys):

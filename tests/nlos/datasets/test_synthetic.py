@@ -54,5 +54,5 @@ def test_specs_route_by_kind(tmp_path, lidar_dataset):
     assert parse_spec("ghost:/data/x.h5")[0] == "ghost"
     with pytest.raises(DatasetError, match="unknown dataset kind 'nuscenes'"):
         parse_spec("nuscenes:/data")
-    with pytest.raises(DatasetError, match="no sequences in splits eval"):
+    with pytest.raises(DatasetError, match="in splits eval"):
         open_dataset(lidar_dataset, ("eval",))
