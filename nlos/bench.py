@@ -34,7 +34,7 @@ from .baselines.scheiner import ScheinerConfig, scheiner
 from .data import FrameDataset, camera_rays, collate
 from .datasets import Sequence, open_dataset
 from .labels import radar_poses, radar_velocity
-from .metrics import LocalizationScore, early_detection, reflector_errors
+from .metrics import EarlyDetection, LocalizationScore, reflector_errors
 from .model import FusionModel, count_parameters, macs_per_frame
 from .train import HELD_OUT, QUICK, TRAIN_SPLITS, TrainConfig, ablation_configs, load_run, train, uses_camera
 from .tracer import SOURCE_MIRRORED, TracerConfig, trace, trace_with_walls
@@ -158,7 +158,7 @@ def localize(model: FusionModel, cfg: TrainConfig, sequences: list[Sequence], be
     methods = ("proposed", "fixed_geometry", "scheiner", "park")
     scores = {m: {e: LocalizationScore(bench.gate) for e in EGOS} for m in methods}
     reflect = {e: {"B1": ([], []), "B2": ([], [])} for e in EGOS}
-    first_direct, first_located, emerging = {}, {}, {}
+    early = EarlyDetection()
     learn_s, trace_s = [], []
     kept: list[_Frame] = []
     fallback: list[_Frame] = []
@@ -201,21 +201,16 @@ def localize(model: FusionModel, cfg: TrainConfig, sequences: list[Sequence], be
         lab = seq.labels[sl]
         # a pedestrian counts where the radar returned at least min_points from it this frame
         observed = np.array([np.sum((inst == p) & (lab >= 1) & (lab <= 3)) >= bench.min_points for p in range(len(truth))], dtype=bool)
+        located = set()
         for name, e in results.items():
             matched = scores[name][seq.ego].add(e.position, truth, nlos, observed)
             if name == "proposed":
-                for p in matched:
-                    if nlos[p] and observed[p]:
-                        first_located.setdefault((seq.name, p), seq.time[k])
+                located = set(matched)
         # directly observed: as many 1st-bounce points as any localizer needs for a cluster (a
         # single limb return past a wall end is not yet an observation a LOS detector could use)
         for p in range(len(truth)):
-            direct = np.sum((inst == p) & (lab == 1)) >= bench.min_points
-            if direct:
-                first_direct.setdefault((seq.name, p), seq.time[k])
-            # early detection is about pedestrians stepping out: hidden when the radar first sees them
-            if observed[p]:
-                emerging.setdefault((seq.name, p), bool(nlos[p]) and not direct)
+            direct = bool(np.sum((inst == p) & (lab == 1)) >= bench.min_points)
+            early.add((seq.name, p), float(seq.time[k]), bool(observed[p]), bool(nlos[p]), direct, p in located)
         mir = est.source == SOURCE_MIRRORED
         rpe, rae = reflector_errors(est.reflector_point[mir], est.reflector_normal[mir], est.cluster[mir], walls)
         if seq.layout in reflect[seq.ego]:
@@ -231,7 +226,7 @@ def localize(model: FusionModel, cfg: TrainConfig, sequences: list[Sequence], be
         "reflectors": {e: {lay: {"rpe_m": float(np.mean(v[0])) if v[0] else float("nan"),
                                  "rae_deg": float(np.mean(v[1])) if v[1] else float("nan"),
                                  "reflectors": len(v[0])} for lay, v in d.items()} for e, d in reflect.items()},
-        "early": early_detection(first_direct, {key: t for key, t in first_located.items() if emerging.get(key)}),
+        "early": early.result(),
         "runtime_ms": {"learning": 1e3 * float(np.mean(learn_s)), "tracing": 1e3 * float(np.mean(trace_s))},
         "frames": kept + fallback,
     }

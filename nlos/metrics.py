@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["confusion", "point_metrics", "surface_metrics", "match", "LocalizationScore", "reflector_errors", "early_detection"]
+__all__ = ["confusion", "point_metrics", "surface_metrics", "match", "LocalizationScore", "reflector_errors", "EarlyDetection"]
 
 
 def confusion(pred: np.ndarray, true: np.ndarray, n_classes: int) -> np.ndarray:
@@ -142,21 +142,36 @@ def reflector_errors(points: np.ndarray, normals: np.ndarray, clusters: np.ndarr
     return np.where(ok, rpe, np.nan), np.where(ok, rae, np.nan)
 
 
-def early_detection(first_direct: dict, first_located: dict) -> dict:
-    """Early detection (paper Table 4): per NLOS pedestrian, how long before its first 1st-bounce
-    (direct) observation it was first correctly localized while hidden.
+class EarlyDetection:
+    """Early detection (paper Table 4): for each pedestrian that steps out of hiding, how long
+    before its first direct observation it was first correctly localized while hidden.
 
-    Args:
-        first_direct, first_located: pedestrian key -> time (s) of its first direct observation /
-            of its first correct localization while NLOS.
-    Returns:
-        ``early_detection_s``: the mean over pedestrians with both events (a pedestrian located
-        only after it was seen directly counts negative), and the counts.
+    Frames are added in time order. A pedestrian *steps out* when, in the first frame the radar
+    observes it, it is NLOS and not directly observed; *directly observed* is the caller's rule
+    (enough 1st-bounce points for a cluster). Pedestrians seen first, hidden later, do not count.
     """
-    both = [k for k in first_located if k in first_direct]
-    gaps = [first_direct[k] - first_located[k] for k in both]
-    return {
-        "early_detection_s": float(np.mean(gaps)) if gaps else float("nan"),
-        "pedestrians": len(both),
-        "located_while_hidden": len(first_located),
-    }
+
+    def __init__(self) -> None:
+        self.first_direct: dict = {}
+        self.first_located: dict = {}
+        self.emerging: dict = {}
+
+    def add(self, key, time: float, observed: bool, nlos: bool, direct: bool, located: bool) -> None:
+        """One pedestrian (any hashable ``key``) in one frame at ``time`` (s)."""
+        if direct:
+            self.first_direct.setdefault(key, time)
+        if observed:
+            self.emerging.setdefault(key, nlos and not direct)
+            if located and nlos:
+                self.first_located.setdefault(key, time)
+
+    def result(self) -> dict:
+        """``early_detection_s``: the mean over stepping-out pedestrians with both events (located
+        only after being seen directly counts negative), and the counts."""
+        both = [k for k, t in self.first_located.items() if self.emerging.get(k) and k in self.first_direct]
+        gaps = [self.first_direct[k] - self.first_located[k] for k in both]
+        return {
+            "early_detection_s": float(np.mean(gaps)) if gaps else float("nan"),
+            "pedestrians": len(both),
+            "stepping_out": sum(self.emerging.values()),
+        }

@@ -81,7 +81,23 @@ def test_reflector_errors_by_hand():
 
 
 def test_early_detection_by_hand():
-    from nlos.metrics import early_detection
+    from nlos.metrics import EarlyDetection
 
-    r = early_detection({"a": 4.0, "b": 2.0, "c": 5.0}, {"a": 3.2, "b": 2.5})
-    assert r["early_detection_s"] == pytest.approx((0.8 - 0.5) / 2) and r["pedestrians"] == 2
+    early = EarlyDetection()
+    # (time, observed, nlos, direct, located) per frame
+    frames = {
+        # steps out: hidden and located at 1.0 s, directly observed from 1.8 s -> 0.8 s early
+        "a": [(0.5, False, True, False, False), (1.0, True, True, False, True), (1.8, True, False, True, True)],
+        # steps out but is only located once seen directly (partly out, still NLOS by the rule) -> -0.5 s
+        "b": [(2.0, True, True, False, False), (2.5, True, False, True, True), (3.0, True, True, True, True)],
+        # seen directly first, walks into hiding and is located there: not a stepping-out pedestrian
+        "c": [(0.0, True, False, True, True), (4.0, True, True, False, True)],
+        # steps out, never located while hidden: no event
+        "d": [(1.0, True, True, False, False), (2.0, True, False, True, True)],
+    }
+    for key, rows in frames.items():
+        for row in rows:
+            early.add(key, *row)
+    r = early.result()
+    assert r["early_detection_s"] == pytest.approx((0.8 - 0.5) / 2)
+    assert (r["pedestrians"], r["stepping_out"]) == (2, 3)
