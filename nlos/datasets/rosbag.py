@@ -213,7 +213,7 @@ def _read_open(reader: AnyReader, path: Path, config: RosbagConfig) -> Sequence:
 def _deserialize(reader: AnyReader, raw: bytes, conn: Any, path: Path) -> Any:
     try:
         return reader.deserialize(raw, conn.msgtype)
-    except (AnyReaderError, SerdeError, IndexError, struct.error) as err:
+    except (AnyReaderError, SerdeError, IndexError, ValueError, struct.error) as err:
         raise DatasetError(f"{path}: topic {conn.topic!r}: a {conn.msgtype} message does not deserialize: "
                            f"{err}") from err
 
