@@ -20,8 +20,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from sklearn.cluster import DBSCAN
-from sklearn.linear_model import RANSACRegressor
 
 from sim.geometry import crosses_any, first_crossing, mirror, to_local
 from sim.raytrace import Tracer
@@ -30,6 +28,7 @@ from sim.schema import spec
 
 from .datasets.base import Sequence
 from .labels import radar_poses, radar_velocity
+from .walls import WallFit, facing_normals, fit_walls
 
 __all__ = ["AutolabelConfig", "extract_walls", "segment_distance", "label_frame", "label_sequence", "is_nlos"]
 
@@ -41,15 +40,12 @@ class AutolabelConfig:
     surface_distance: float = spec(0.5, gt=0.0)
     lidar_height: tuple[float, float] = (-0.3, 1.5)
     voxel: float = spec(0.05, gt=0.0)
-    wall_eps: float = spec(0.5, gt=0.0)
-    wall_min_points: int = spec(8, min=2)
-    ransac_threshold: float = spec(0.1, gt=0.0)
-    max_lines: int = spec(3, min=1)
-    min_wall_length: float = spec(1.0, gt=0.0)
+    # 5 cm cells of a lidar wall: a tight line, gaps of a cell spacing or two at range
+    walls: WallFit = spec(factory=lambda: WallFit(eps=0.5, ransac_threshold=0.1, ransac_trials=100, min_points=8,
+                                                  split_gap=0.5))
     ghost_gate: float = spec(0.7, gt=0.0)
     static_doppler: float = spec(0.4, gt=0.0)
     max_reflections: int = spec(2, min=0, max=2)
-    seed: int = 0
 
 
 def extract_walls(lidar: np.ndarray, cfg: AutolabelConfig = AutolabelConfig()) -> np.ndarray:
@@ -57,41 +53,13 @@ def extract_walls(lidar: np.ndarray, cfg: AutolabelConfig = AutolabelConfig()) -
 
     Points between ``lidar_height`` (m above the radar: walls, not the ground) are thinned to one
     per ``voxel`` cell of the ground plane, since a wall's channels stack on the same line and
-    would only slow the clustering; ``wall_min_points`` counts cells. Each cluster gives up to
-    ``max_lines`` lines (a corner gives two); a line's segment spans the extent of its inliers.
+    would only slow the clustering; ``walls.min_points`` counts cells. Each cluster gives up to
+    ``walls.max_lines`` lines (a corner gives two); a line's segment spans the extent of its inliers.
     """
     z = lidar[:, 2]
     xy = lidar[(z >= cfg.lidar_height[0]) & (z <= cfg.lidar_height[1]), :2]
     cells = np.unique(np.floor(xy / cfg.voxel).astype(np.int64), axis=0)
-    xy = (cells + 0.5) * cfg.voxel
-    if len(xy) < cfg.wall_min_points:
-        return np.zeros((0, 4))
-    lab = DBSCAN(eps=cfg.wall_eps, min_samples=cfg.wall_min_points // 3 + 1).fit_predict(xy)
-    walls = []
-    for c in range(lab.max() + 1):
-        pts = xy[lab == c]
-        for _ in range(cfg.max_lines):
-            if len(pts) < cfg.wall_min_points:
-                break
-            # fit along the cluster's principal axis so near-vertical walls are well conditioned
-            centre = pts.mean(0)
-            _, _, vt = np.linalg.svd(pts - centre, full_matrices=False)
-            axis, normal = vt[0], np.array([-vt[0][1], vt[0][0]])
-            s, t = (pts - centre) @ axis, (pts - centre) @ normal
-            model = RANSACRegressor(residual_threshold=cfg.ransac_threshold, random_state=cfg.seed, min_samples=2)
-            model.fit(s[:, None], t)
-            inl = model.inlier_mask_
-            if inl.sum() < cfg.wall_min_points:
-                break
-            s_in = s[inl]
-            a, b = s_in.min(), s_in.max()
-            if b - a >= cfg.min_wall_length:
-                ends = np.array([a, b])
-                t_ends = model.predict(ends[:, None])
-                p = centre + ends[:, None] * axis + t_ends[:, None] * normal
-                walls.append([p[0, 0], p[0, 1], p[1, 0], p[1, 1]])
-            pts = pts[~inl]
-    return np.array(walls, dtype=np.float64).reshape(-1, 4)
+    return fit_walls((cells + 0.5) * cfg.voxel, cfg.walls)
 
 
 def segment_distance(points: np.ndarray, walls: np.ndarray) -> np.ndarray:
@@ -105,13 +73,6 @@ def segment_distance(points: np.ndarray, walls: np.ndarray) -> np.ndarray:
 def is_nlos(pedestrians: np.ndarray, walls: np.ndarray) -> np.ndarray:
     """The paper's rule for pedestrians (p, 2): NLOS when the ray from the radar crosses a wall."""
     return crosses_any(np.zeros_like(pedestrians), pedestrians, walls[:, :2], walls[:, 2:])
-
-
-def _wall_normals(walls: np.ndarray) -> np.ndarray:
-    d = walls[:, 2:] - walls[:, :2]
-    n = np.column_stack([-d[:, 1], d[:, 0]]) / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
-    # the side facing the radar
-    return np.where(np.sum(n * -walls[:, :2], axis=1, keepdims=True) < 0, -n, n)
 
 
 def _ghost_positions(pedestrians: np.ndarray, walls: np.ndarray, max_reflections: int) -> tuple[np.ndarray, np.ndarray]:
@@ -179,7 +140,7 @@ def label_frame(
     behind = static & ~surface & (first >= 0)
     idx = np.nonzero(behind)[0]
     if len(idx):
-        normals = _wall_normals(walls)
+        normals = facing_normals(walls)
         wall = first[idx]
         mirrored = mirror(xy[idx], walls[wall, :2], normals[wall])
         dm = segment_distance(mirrored, walls)

@@ -23,6 +23,7 @@ from typing import Callable
 import numpy as np
 import torch
 
+from sim.geometry import to_local
 from sim.generate import GenerationConfig, generate
 from sim.scenario import split_plan
 from sim.scene import load_scene
@@ -124,18 +125,15 @@ def write_table(out: Path, name: str, title: str, columns: list[str], rows: list
 # --- localization over held-out frames -------------------------------------------------------
 
 
-def _to_radar(world_xy: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    c, s = math.cos(pose[3]), math.sin(pose[3])
-    d = world_xy - pose[:2]
-    return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+def _supported(instance: np.ndarray, mask: np.ndarray, n: int, min_points: int) -> np.ndarray:
+    """(n,) whether each pedestrian has at least ``min_points`` of the masked points."""
+    return np.bincount(instance[mask & (instance >= 0)], minlength=n)[:n] >= min_points
 
 
 def _walls_in_radar(seq: Sequence, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    w = seq.reflectors
-    walls = np.hstack([_to_radar(w[:, :2], pose), _to_radar(w[:, 2:], pose)])
-    c, s = math.cos(pose[3]), math.sin(pose[3])
-    n = seq.extra["reflector_normal"]
-    return walls, np.column_stack([c * n[:, 0] + s * n[:, 1], -s * n[:, 0] + c * n[:, 1]])
+    """Reflector segments (r, 4) and normals (r, 2) in the radar frame of ``pose`` ``[x, y, z, yaw]``."""
+    walls = to_local(seq.reflectors.reshape(-1, 2), pose[:2], pose[3]).reshape(-1, 4)
+    return walls, to_local(seq.extra["reflector_normal"], np.zeros(2), pose[3])
 
 
 @dataclass
@@ -195,22 +193,22 @@ def localize(model: FusionModel, cfg: TrainConfig, sequences: list[Sequence], be
         if rays_cache[si] is not None:
             results["park"] = park(xy, doppler, v, seq.semantic[k], rays_cache[si], seq.cam_to_radar[:3, 3],
                                    -seq.radar_height, bench.park)
-        truth = _to_radar(seq.ped_position[k].astype(np.float64), pose)
+        truth = to_local(seq.ped_position[k].astype(np.float64), pose[:2], pose[3])
         nlos = seq.ped_nlos[k]
         inst = seq.extra["radar_instance"][sl]
         lab = seq.labels[sl]
         # a pedestrian counts where the radar returned at least min_points from it this frame
-        observed = np.array([np.sum((inst == p) & (lab >= 1) & (lab <= 3)) >= bench.min_points for p in range(len(truth))], dtype=bool)
+        observed = _supported(inst, (lab >= 1) & (lab <= 3), len(truth), bench.min_points)
+        # directly observed: as many 1st-bounce points as any localizer needs for a cluster (a
+        # single limb return past a wall end is not yet an observation a LOS detector could use)
+        direct = _supported(inst, lab == 1, len(truth), bench.min_points)
         located = set()
         for name, e in results.items():
             matched = scores[name][seq.ego].add(e.position, truth, nlos, observed)
             if name == "proposed":
                 located = set(matched)
-        # directly observed: as many 1st-bounce points as any localizer needs for a cluster (a
-        # single limb return past a wall end is not yet an observation a LOS detector could use)
         for p in range(len(truth)):
-            direct = bool(np.sum((inst == p) & (lab == 1)) >= bench.min_points)
-            early.add((seq.name, p), float(seq.time[k]), bool(observed[p]), bool(nlos[p]), direct, p in located)
+            early.add((seq.name, p), float(seq.time[k]), bool(observed[p]), bool(nlos[p]), bool(direct[p]), p in located)
         mir = est.source == SOURCE_MIRRORED
         rpe, rae = reflector_errors(est.reflector_point[mir], est.reflector_normal[mir], est.cluster[mir], walls)
         if seq.layout in reflect[seq.ego]:

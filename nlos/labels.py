@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from sim.geometry import to_local, to_world
+
 from .bev import BevConfig
 
 __all__ = ["radar_poses", "radar_velocity", "compensate", "local_tangents", "splat_surface"]
@@ -16,10 +18,8 @@ __all__ = ["radar_poses", "radar_velocity", "compensate", "local_tangents", "spl
 
 def radar_poses(ego_poses: np.ndarray, mount: np.ndarray) -> np.ndarray:
     """Radar poses (F, 3) from ego poses (F, 3) and the radar mount ``[x, y, yaw]`` (ego frame)."""
-    c, s = np.cos(ego_poses[:, 2]), np.sin(ego_poses[:, 2])
-    x = ego_poses[:, 0] + c * mount[0] - s * mount[1]
-    y = ego_poses[:, 1] + s * mount[0] + c * mount[1]
-    return np.column_stack([x, y, ego_poses[:, 2] + mount[2]])
+    return np.column_stack([to_world(np.asarray(mount[:2], dtype=np.float64), ego_poses[:, :2], ego_poses[:, 2]),
+                            ego_poses[:, 2] + mount[2]])
 
 
 def radar_velocity(poses: np.ndarray, k: int, time: np.ndarray) -> np.ndarray:
@@ -30,19 +30,14 @@ def radar_velocity(poses: np.ndarray, k: int, time: np.ndarray) -> np.ndarray:
         j, k = k, min(k + 1, len(poses) - 1)
     if j == k or not time[k] > time[j]:
         return np.zeros(2)
-    v = (poses[k, :2] - poses[j, :2]) / (time[k] - time[j])
-    c, s = np.cos(poses[k, 2]), np.sin(poses[k, 2])
-    return np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]])
+    return to_local((poses[k, :2] - poses[j, :2]) / (time[k] - time[j]), np.zeros(2), poses[k, 2])
 
 
 def compensate(xy: np.ndarray, source: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Points (n, 2) seen from radar pose ``source`` re-expressed in the frame of pose ``target``."""
-    cs, ss = np.cos(source[2]), np.sin(source[2])
-    wx = source[0] + cs * xy[:, 0] - ss * xy[:, 1]
-    wy = source[1] + ss * xy[:, 0] + cs * xy[:, 1]
-    ct, st = np.cos(target[2]), np.sin(target[2])
-    dx, dy = wx - target[0], wy - target[1]
-    return np.column_stack([ct * dx + st * dy, -st * dx + ct * dy])
+    """Points (n, 2) seen from radar pose ``source`` re-expressed in the frame of pose ``target``;
+    poses ``[x, y, yaw]`` (3,) for all points or (n, 3) one per point."""
+    world = to_world(xy, source[..., :2], source[..., 2])
+    return to_local(world, target[..., :2], target[..., 2])
 
 
 def local_tangents(xy: np.ndarray, radius: float) -> np.ndarray:

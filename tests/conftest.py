@@ -47,3 +47,23 @@ def tiny_dataset(tmp_path_factory, b1, b2):
     cfg = dataclasses.replace(GenerationConfig(), sampler=SamplerConfig(duration=1.0), camera=CameraConfig(width=64, height=32))
     generate(out, {"B1": b1.spec, "B2": b2.spec}, split_plan(4), cfg, seed=3, workers=1)
     return out
+
+
+@pytest.fixture(scope="session")
+def tiny_train_toml() -> str:
+    """A training configuration (TOML text) that trains in seconds; ``[model]`` is its last table."""
+    return """
+epochs = 1
+batch_size = 4
+[data]
+history = 2
+[data.bev]
+resolution = 1.0
+[model]
+channels = 8
+point_hidden = 16
+image_channels = 8
+depth_bins = 8
+heads = 2
+attention_layers = 1
+"""

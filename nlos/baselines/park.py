@@ -15,14 +15,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from sklearn.cluster import DBSCAN
-from sklearn.linear_model import LinearRegression, RANSACRegressor
 
 from sim.camera import Semantic
 from sim.geometry import segment_crossing
 from sim.schema import spec
 
 from ..tracer import Estimates
+from ..walls import WallFit, facing_normals, fit_walls
 from .scheiner import ScheinerConfig, localize_moving, moving_mask
 
 __all__ = ["ParkConfig", "camera_layout", "layout_and_free_space", "extend_walls", "park", "GROUND_CLASSES"]
@@ -35,11 +34,7 @@ GROUND_CLASSES = (int(Semantic.ROAD), int(Semantic.SIDEWALK))
 class ParkConfig:
     """The moving-point rule (``rule``) and the camera layout.
 
-    ``foot_eps`` (m), ``foot_min_samples``: DBSCAN of the BEV foot points; ``ransac_threshold``
-    (m), ``ransac_trials``, ``seed``: each line fit; ``max_lines``: lines taken from one cluster
-    (one per wall of a corner); a line's inliers split where consecutive ones are more than
-    ``split_gap`` (m) apart, and a piece is a wall with at least ``min_wall_points`` points and
-    ``min_wall_length`` (m). ``max_range`` (m): farther foot points are dropped (the foot's
+    ``walls``: the clustering and line fitting of the BEV foot points. ``max_range`` (m): farther foot points are dropped (the foot's
     ground distance grows quadratically with range per pixel). ``refine``: place each foot at
     the mask's ground/wall boundary pixel in the full-resolution mask (rays interpolated between
     the two cells), else midway between the cells. ``cell_stride``: mask pixels per ray cell
@@ -50,15 +45,7 @@ class ParkConfig:
     """
 
     rule: ScheinerConfig = ScheinerConfig()
-    foot_eps: float = spec(1.5, gt=0.0)
-    foot_min_samples: int = spec(3, min=1)
-    ransac_threshold: float = spec(0.25, gt=0.0)
-    ransac_trials: int = spec(200, min=1)
-    seed: int = 0
-    max_lines: int = spec(3, min=1)
-    min_wall_points: int = spec(4, min=2)
-    min_wall_length: float = spec(1.0, min=0.0)
-    split_gap: float = spec(3.0, gt=0.0)
+    walls: WallFit = spec(factory=WallFit)
     max_range: float = spec(30.0, gt=0.0)
     refine: bool = True
     cell_stride: int = spec(0, min=0)
@@ -115,51 +102,6 @@ def _foot_rays(semantic: np.ndarray, rays: np.ndarray, cfg: ParkConfig) -> tuple
     return foot, rays[ground]
 
 
-def _split_runs(s: np.ndarray, gap: float) -> list[np.ndarray]:
-    """Indices of ``s`` grouped into runs of sorted values no more than ``gap`` apart."""
-    order = np.argsort(s)
-    cuts = np.nonzero(np.diff(s[order]) > gap)[0] + 1
-    return np.split(order, cuts)
-
-
-def _fit_lines(pts: np.ndarray, cfg: ParkConfig) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Wall segments (start, end) in one cluster of foot points (n, 2): sequential RANSAC."""
-    segments = []
-    rest = pts
-    for _ in range(cfg.max_lines):
-        if len(rest) < max(cfg.min_wall_points, 2):
-            break
-        mean = rest.mean(axis=0)
-        _, _, vt = np.linalg.svd(rest - mean, full_matrices=False)
-        # regress the coordinate across the principal direction on the one along it, so a wall
-        # along y (x = const) is fit as x(y): the conditioning of that regression is good
-        steep = abs(vt[0, 1]) > abs(vt[0, 0])
-        a_axis, b_axis = (1, 0) if steep else (0, 1)
-        a = rest[:, a_axis] - mean[a_axis]
-        b = rest[:, b_axis] - mean[b_axis]
-        ransac = RANSACRegressor(LinearRegression(), min_samples=2, residual_threshold=cfg.ransac_threshold,
-                                 max_trials=cfg.ransac_trials, random_state=cfg.seed)
-        try:
-            ransac.fit(a[:, None], b)
-        except ValueError:  # no consensus set
-            break
-        inl = ransac.inlier_mask_
-        if inl.sum() < cfg.min_wall_points:
-            break
-        slope, icpt = float(ransac.estimator_.coef_[0]), float(ransac.estimator_.intercept_)
-        p0, d = mean.copy(), np.zeros(2)
-        p0[b_axis] += icpt
-        d[a_axis], d[b_axis] = 1.0, slope
-        d /= np.linalg.norm(d)
-        s = (rest[inl] - p0) @ d
-        for run in _split_runs(s, cfg.split_gap):
-            lo, hi = s[run].min(), s[run].max()
-            if len(run) >= cfg.min_wall_points and hi - lo >= cfg.min_wall_length:
-                segments.append((p0 + lo * d, p0 + hi * d))
-        rest = rest[~inl]
-    return segments
-
-
 def layout_and_free_space(semantic, rays, origin, ground_z: float, cfg: ParkConfig = ParkConfig()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`camera_layout`'s walls (k, 4) and normals (k, 2), and the ground points (m, 2, BEV)
     that the camera sees unobstructed (ground cells and wall feet): the ends of its free sight
@@ -172,19 +114,8 @@ def layout_and_free_space(semantic, rays, origin, ground_z: float, cfg: ParkConf
     feet = feet[ok & (np.linalg.norm(feet, axis=1) <= cfg.max_range)]
     seen, ok = _on_ground(ground_rays.reshape(-1, 3), origin, ground_z)
     free = np.concatenate([seen[ok], feet])
-    segments = []
-    if len(feet) >= cfg.foot_min_samples:
-        lab = DBSCAN(eps=cfg.foot_eps, min_samples=cfg.foot_min_samples).fit_predict(feet)
-        for g in range(lab.max() + 1):
-            segments += _fit_lines(feet[lab == g], cfg)
-    if not segments:
-        return np.zeros((0, 4)), np.zeros((0, 2)), free
-    walls = np.array([np.concatenate(s) for s in segments])
-    d = walls[:, 2:] - walls[:, :2]
-    normals = np.column_stack([-d[:, 1], d[:, 0]]) / np.linalg.norm(d, axis=1, keepdims=True)
-    mid = (walls[:, :2] + walls[:, 2:]) / 2
-    normals = np.where(np.sum(normals * -mid, axis=1, keepdims=True) < 0, -normals, normals)  # facing the radar
-    return walls, normals, free
+    walls = fit_walls(feet, cfg.walls)
+    return walls, facing_normals(walls), free
 
 
 def camera_layout(semantic, rays, origin, ground_z: float, cfg: ParkConfig = ParkConfig()) -> tuple[np.ndarray, np.ndarray]:

@@ -20,6 +20,7 @@ import numpy as np
 
 from sim.dataset import DatasetError
 
+from ..labels import compensate
 from .base import Sequence
 
 __all__ = ["RADARSCENES_LABELS", "DEFAULT_LABEL_MAP", "RadarScenesConfig", "read_radarscenes"]
@@ -142,7 +143,7 @@ def _read_sequence(folder: Path, config: RadarScenesConfig) -> Sequence:
     odometry = _pose_at(odo, frame_t)
     xy = np.column_stack([radar["x_cc"][rows], radar["y_cc"][rows]]).astype(np.float64)
     if config.align_scans:
-        xy = _align(xy, _pose_at(odo, np.repeat(scan_t[scans], length[scans])), odometry[point_frame])
+        xy = compensate(xy, _pose_at(odo, np.repeat(scan_t[scans], length[scans])), odometry[point_frame])
     vr = radar["vr" if config.doppler == "raw" else "vr_compensated"][rows]
     points = np.column_stack([xy, -vr.astype(np.float64), radar["rcs"][rows]]).astype(np.float32)
     odometry[:, 2] = np.angle(np.exp(1j * odometry[:, 2]))
@@ -233,15 +234,6 @@ def _group(t: np.ndarray, window: int) -> np.ndarray:
         first.append(i)
         i = max(i + 1, int(np.searchsorted(t, t[i] + window, side="left")))
     return np.array(first, dtype=np.int64)
-
-
-def _align(xy: np.ndarray, source: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Points (n, 2) in the car frame at poses ``source`` (n, 3) re-expressed at poses ``target``."""
-    c, s = np.cos(source[:, 2]), np.sin(source[:, 2])
-    wx = source[:, 0] + c * xy[:, 0] - s * xy[:, 1] - target[:, 0]
-    wy = source[:, 1] + s * xy[:, 0] + c * xy[:, 1] - target[:, 1]
-    c, s = np.cos(target[:, 2]), np.sin(target[:, 2])
-    return np.column_stack([c * wx + s * wy, -s * wx + c * wy])
 
 
 def _read_scenes(file: Path) -> dict:

@@ -8,27 +8,12 @@ import pytest
 
 from nlos.cli import main
 
-TINY = """
-epochs = 1
-batch_size = 4
-[data]
-history = 2
-[data.bev]
-resolution = 1.0
-[model]
-channels = 8
-point_hidden = 16
-image_channels = 8
-depth_bins = 8
-heads = 2
-attention_layers = 1
-"""
 
 
 @pytest.fixture()
-def tiny_config(tmp_path):
+def tiny_config(tmp_path, tiny_train_toml):
     path = tmp_path / "tiny.toml"
-    path.write_text(TINY)
+    path.write_text(tiny_train_toml)
     return path
 
 

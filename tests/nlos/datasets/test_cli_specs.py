@@ -14,19 +14,8 @@ from test_rosbag import write_bag
 from nlos.cli import main
 from nlos.datasets import open_dataset
 
-RADAR_ONLY = """
-epochs = 1
-batch_size = 2
-[data]
-history = 2
-[data.bev]
-resolution = 1.0
-[model]
-channels = 8
-point_hidden = 16
-heads = 2
-attention_layers = 1
-use_camera = false
+# appended to the tiny configuration's [model] table
+RADAR_ONLY = """use_camera = false
 query = "radar"
 key = "radar"
 value = "radar"
@@ -72,9 +61,9 @@ def test_splits_of_the_source_or_a_deterministic_one(specs):
     assert {s.name: s.split for s in open_dataset(specs["rosbag"])} == {k: v for k, v in splits.items() if k != "drive_0.bag"}
 
 
-def test_train_and_evaluate_on_radarscenes(specs, tmp_path, capsys):
+def test_train_and_evaluate_on_radarscenes(specs, tmp_path, capsys, tiny_train_toml):
     config = tmp_path / "radar_only.toml"
-    config.write_text(RADAR_ONLY)
+    config.write_text(tiny_train_toml + RADAR_ONLY)
     run = tmp_path / "run"
     assert main(["train", "--data", specs["radarscenes"], "--out", str(run), "--config", str(config)]) == 0
     assert "best epoch 1 of 1" in capsys.readouterr().out
@@ -84,9 +73,9 @@ def test_train_and_evaluate_on_radarscenes(specs, tmp_path, capsys):
     assert report["all"]["points"] == sum(int((s.labels >= 0).sum()) for s in held)
 
 
-def test_a_camera_model_on_camera_less_data_is_a_clear_error(specs, tmp_path, capsys):
+def test_a_camera_model_on_camera_less_data_is_a_clear_error(specs, tmp_path, capsys, tiny_train_toml):
     config = tmp_path / "camera.toml"
-    config.write_text(RADAR_ONLY.split("use_camera")[0])
+    config.write_text(tiny_train_toml)
     assert main(["train", "--data", specs["ghost"], "--out", str(tmp_path / "run"), "--config", str(config)]) == 2
     assert "no calibrated camera images" in capsys.readouterr().err
 
