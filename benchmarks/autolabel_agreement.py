@@ -27,13 +27,12 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from common import RESULTS, ROOT, write_result  # noqa: E402
 
 from nlos.autolabel import AutolabelConfig, label_sequence  # noqa: E402
-from nlos.data import N_CLASSES  # noqa: E402
 from nlos.datasets import open_dataset  # noqa: E402
 from nlos.metrics import confusion, point_metrics  # noqa: E402
 from sim.generate import GenerationConfig, generate  # noqa: E402
-from sim.raytrace import LABEL_NAMES  # noqa: E402
+from sim.labels import LABEL_NAMES, N_CLASSES  # noqa: E402
 from sim.scenario import split_plan  # noqa: E402
-from sim.scene import load_scene  # noqa: E402
+from sim.scene import scenes_by_layout  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 
 
@@ -63,7 +62,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     data = ROOT / "benchmarks" / "data" / "autolabel"
-    scenes = {"B1": load_scene(ROOT / "scenes" / "b1.toml").spec, "B2": load_scene(ROOT / "scenes" / "b2.toml").spec}
+    scenes = scenes_by_layout()
     gen = dataclasses.replace(GenerationConfig(), lidar_every=1)
     generate(data, scenes, split_plan(args.scenarios), gen, seed=0, workers=args.workers)
     cfg = AutolabelConfig()

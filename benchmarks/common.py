@@ -4,22 +4,16 @@ from __future__ import annotations
 
 import json
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from sim.provenance import git_commit, versions
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
-
-
-def git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def best_of(fn, repeats: int) -> float:
@@ -40,8 +34,9 @@ def write_result(name: str, figures: dict, config: dict) -> Path:
         **figures,
         "config": config,
         "command": " ".join([Path(sys.executable).name, *sys.argv]),
-        "git_commit": git_commit(),
-        "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
+        "git_commit": git_commit(ROOT),
+        "versions": versions(),
+        "machine": {"processor": platform.processor() or platform.machine()},
     }
     out.write_text(json.dumps(record, indent=2) + "\n")
     return out

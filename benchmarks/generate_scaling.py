@@ -12,11 +12,11 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from common import ROOT, write_result  # noqa: E402
+from common import write_result  # noqa: E402
 
 from sim.generate import GenerationConfig, generate  # noqa: E402
 from sim.scenario import SamplerConfig, split_plan  # noqa: E402
-from sim.scene import load_scene  # noqa: E402
+from sim.scene import scenes_by_layout  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 
 
@@ -26,7 +26,7 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=3.0, help="seconds per scenario")
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     args = parser.parse_args()
-    scenes = {"B1": load_scene(ROOT / "scenes" / "b1.toml").spec, "B2": load_scene(ROOT / "scenes" / "b2.toml").spec}
+    scenes = scenes_by_layout()
     config = dataclasses.replace(GenerationConfig(), sampler=SamplerConfig(duration=args.duration))
     plan = split_plan(args.scenarios)
     rates = {}

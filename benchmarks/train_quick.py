@@ -19,13 +19,14 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from common import ROOT, write_result  # noqa: E402
 
 from nlos.baselines.point_mlp import current_points, majority_class, train_point_mlp  # noqa: E402
-from nlos.data import N_CLASSES, FrameDataset, collate  # noqa: E402
+from nlos.data import FrameDataset, collate  # noqa: E402
+from sim.labels import N_CLASSES  # noqa: E402
 from nlos.datasets import open_dataset  # noqa: E402
 from nlos.metrics import confusion, point_metrics  # noqa: E402
-from nlos.train import HELD_OUT, QUICK, TRAIN_SPLITS, evaluate_model, load_run, train, uses_camera  # noqa: E402
+from nlos.train import HELD_OUT, QUICK, TRAIN_SPLITS, evaluate_model, load_run, train  # noqa: E402
 from sim.generate import GenerationConfig, generate  # noqa: E402
 from sim.scenario import split_plan  # noqa: E402
-from sim.scene import load_scene  # noqa: E402
+from sim.scene import scenes_by_layout  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 
 
@@ -44,10 +45,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--scenarios", type=int, default=16)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (training and inference)")
     args = parser.parse_args()
+    torch.set_num_threads(args.threads)
     data = ROOT / "benchmarks" / "data" / "quick"
     run = ROOT / "benchmarks" / "runs" / "quick"
-    scenes = {"B1": load_scene(ROOT / "scenes" / "b1.toml").spec, "B2": load_scene(ROOT / "scenes" / "b2.toml").spec}
+    scenes = scenes_by_layout()
     gen = generate(data, scenes, split_plan(args.scenarios), GenerationConfig(), seed=0, workers=args.workers)
     print(f"data: {gen.scenarios} scenarios ({gen.generated} generated), {gen.frames} frames")
 
@@ -56,11 +59,10 @@ def main() -> None:
     sequences = open_dataset(data)
     held = [s for s in sequences if s.split in HELD_OUT]
     train_seqs = [s for s in sequences if s.split in TRAIN_SPLITS]
-    held_set = FrameDataset(held, cfg.data, use_camera=uses_camera(cfg))
+    held_set = FrameDataset(held, cfg.data, use_camera=cfg.uses_camera)
     report = evaluate_model(model, held_set, cfg.batch_size)
 
     # inference latency per frame (batch of one, data preparation excluded)
-    torch.set_num_threads(cfg.threads)
     samples = [collate([held_set[i]]) for i in range(0, len(held_set), max(1, len(held_set) // 40))]
     with torch.no_grad():
         model(samples[0])
@@ -88,7 +90,8 @@ def main() -> None:
         "dynamic": report.get("dynamic"),
         "baselines": baselines,
     }
-    out = write_result("train_quick", figures, {"train": to_dict(cfg), "scenarios": args.scenarios, "data": str(data)})
+    out = write_result("train_quick", figures, {"train": to_dict(cfg), "scenarios": args.scenarios, "data": str(data),
+                                               "threads": args.threads})
     for ego in ("static", "dynamic"):
         r = report.get(ego)
         if r:

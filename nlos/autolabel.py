@@ -24,7 +24,7 @@ import numpy as np
 from sim.geometry import crosses_any, first_crossing, mirror, to_local
 from sim.raytrace import Tracer
 from sim.scene import SceneSpec, WallSpec, build_scene
-from sim.schema import spec
+from sim.schema import Schema, spec
 
 from .datasets.base import Sequence
 from .labels import radar_poses, radar_velocity
@@ -34,7 +34,7 @@ __all__ = ["AutolabelConfig", "extract_walls", "segment_distance", "label_frame"
 
 
 @dataclass(frozen=True)
-class AutolabelConfig:
+class AutolabelConfig(Schema):
     """Thresholds of the rules (m, m/s) and of the wall extraction."""
 
     surface_distance: float = spec(0.5, gt=0.0)

@@ -11,26 +11,42 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.schema import FieldError, spec
+from sim.schema import FieldError, Schema, spec
 
-__all__ = ["BevConfig"]
+__all__ = ["BevConfig", "MAX_CELLS"]
+
+#: The largest grid side (cells): beyond it one BEV map alone outgrows the memory of a training batch.
+MAX_CELLS = 4096
 
 
 @dataclass(frozen=True)
-class BevConfig:
+class BevConfig(Schema):
     """Extent (m) and resolution (m per cell); the default covers the radar's 17.92 m, +/-60 deg."""
 
-    x_min: float = -1.0
-    x_max: float = 19.0
-    y_min: float = -16.0
-    y_max: float = 16.0
+    x_min: float = spec(-1.0, min=-1000.0, max=1000.0)
+    x_max: float = spec(19.0, min=-1000.0, max=1000.0)
+    y_min: float = spec(-16.0, min=-1000.0, max=1000.0)
+    y_max: float = spec(16.0, min=-1000.0, max=1000.0)
     resolution: float = spec(0.25, gt=0.0, max=10.0)
 
     def _check(self) -> None:
-        if not self.x_min < self.x_max:
-            raise FieldError("x_max", f"expected x_max > x_min ({self.x_min}), got {self.x_max}")
-        if not self.y_min < self.y_max:
-            raise FieldError("y_max", f"expected y_max > y_min ({self.y_min}), got {self.y_max}")
+        if not self.x_min < 0.0 < self.x_max:
+            raise FieldError("x_max", f"expected x_min < 0 < x_max (the radar inside the grid), got [{self.x_min}, {self.x_max}]")
+        if not self.y_min < 0.0 < self.y_max:
+            raise FieldError("y_max", f"expected y_min < 0 < y_max (the radar inside the grid), got [{self.y_min}, {self.y_max}]")
+        if max(self.shape) > MAX_CELLS:
+            raise FieldError("resolution", f"{self.resolution} m gives a {self.shape[0]} x {self.shape[1]} grid; "
+                             f"at most {MAX_CELLS} cells a side")
+
+    def covers(self, max_range: float, half_fov_deg: float) -> bool:
+        """Whether the grid holds the sector of radius ``max_range`` (m), +/-``half_fov_deg`` about +x."""
+        half = math.radians(half_fov_deg)
+        angles = np.concatenate([[-half, half], np.arange(-np.pi / 2, np.pi / 2 + 0.1, np.pi / 2)])
+        angles = angles[np.abs(angles) <= half]
+        x, y = max_range * np.cos(angles), max_range * np.sin(angles)
+        eps = 1e-9
+        return bool(self.x_min <= min(0.0, x.min()) + eps and x.max() <= self.x_max + eps
+                    and self.y_min <= y.min() + eps and y.max() <= self.y_max + eps)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -53,9 +69,10 @@ class BevConfig:
         h, w = self.shape
         return self.x_min + (np.arange(h) + 0.5) * self.resolution, self.y_min + (np.arange(w) + 0.5) * self.resolution
 
-    def normalised(self, xy: np.ndarray) -> np.ndarray:
-        """Points (..., 2) as ``grid_sample`` coordinates ``(u, v)`` in [-1, 1] (``align_corners=False``)."""
+    def normalised(self, xy):
+        """Points (..., 2) as ``grid_sample`` coordinates ``(u, v)`` in [-1, 1] (``align_corners=False``):
+        two arrays (...), numpy or torch alike."""
         h, w = self.shape
         u = (xy[..., 1] - self.y_min) / (w * self.resolution) * 2 - 1
         v = (xy[..., 0] - self.x_min) / (h * self.resolution) * 2 - 1
-        return np.stack([u, v], -1)
+        return u, v

@@ -10,13 +10,10 @@ from pathlib import Path
 import numpy as np
 
 from sim.dataset import DatasetError
+from sim.labels import LABEL_NAMES
 from sim.schema import ConfigError
 
 __all__ = ["main"]
-
-#: The built-in scenes of a source checkout (the default layouts B1 and B2).
-SCENES = Path(__file__).resolve().parents[1] / "scenes"
-
 
 def _point(text: str) -> tuple[float, float]:
     try:
@@ -141,32 +138,18 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
-def _scenes_by_layout(paths: list[str]) -> dict:
-    from sim.scene import load_scene
-
-    scenes = {}
-    for path in paths:
-        spec = load_scene(path).spec
-        if spec.layout is None:
-            raise ConfigError(f"{path}: field 'layout': the scenario sampler needs a t_junction layout")
-        name = "B1" if spec.layout.far_side == "wall" else "B2"
-        if name in scenes:
-            raise ConfigError(f"{path}: a second scene with far_side = {spec.layout.far_side!r}; give one per layout")
-        scenes[name] = spec
-    return scenes
-
-
 def _cmd_generate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from sim.generate import generate, load_generation_config
     from sim.scenario import split_plan
+    from sim.scene import BUILTIN_SCENES, scenes_by_layout
 
-    scenes = _scenes_by_layout(args.scenes)
+    scenes = scenes_by_layout(args.scenes)
     config = load_generation_config(args.config)
     plan = split_plan(None if args.scenarios is None else args.scenarios)
     header = {"split": "paper" if args.scenarios is None else f"paper proportions, {args.scenarios} scenarios",
-              "scene_files": [str(p) for p in args.scenes]}
+              "scene_files": [str(p) for p in args.scenes] if args.scenes else [f"built-in {n}" for n in BUILTIN_SCENES]}
     summary = generate(args.out, scenes, plan, config, args.seed, workers=args.workers, header=header,
                        progress=lambda it, total: tqdm(it, total=total, desc="scenarios", unit="scenario"))
     print(f"{args.out}: {summary.scenarios} scenarios ({summary.generated} generated, {summary.skipped} already complete), "
@@ -196,14 +179,13 @@ def _cmd_stats(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(report))
         return 0
-    names = ["none", "1st bounce", "2nd bounce", "3rd bounce", "1st bounce surface", "3rd bounce surface"]
     unlabelled = f" (and {report['unlabelled_points']} unlabelled)" if report["unlabelled_points"] else ""
     print(f"{args.data}: {report['scenarios']} sequences, {report['frames']} frames, {report['points']} labelled points{unlabelled}")
     if any(ignored.values()):
         print("ignored by the reader: " + ", ".join(f"{reason} {n}" for reason, n in ignored.items() if n))
     print(f"{'figure':<34}{'this dataset':>14}{'paper (real)':>14}")
     print(f"{'points per frame':<34}{report['points_per_frame']:>14.1f}{PAPER['points_per_frame']:>14.1f}")
-    for i, name in enumerate(names):
+    for i, name in enumerate(LABEL_NAMES):
         print(f"{'class share: ' + name:<34}{100 * report['class_share'][str(i)]:>13.1f}%{100 * PAPER['class_share'][str(i)]:>13.1f}%")
     for key, label, pct in (("clutter_ratio", "clutter ratio", True), ("surface_coverage", "surface coverage", False),
                             ("surface_concentration", "surface concentration", False)):
@@ -230,7 +212,6 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _print_report(report: dict) -> None:
-    names = ["none", "1st bounce", "2nd bounce", "3rd bounce", "1st surface", "3rd surface"]
     for ego in ("static", "dynamic"):
         r = report.get(ego)
         if r is None:
@@ -238,20 +219,20 @@ def _print_report(report: dict) -> None:
         print(f"ego-{ego}: {r['points']} points, accuracy {r['accuracy']:.3f}, macro-F1 {r['macro_f1']:.3f}, "
               f"surface IoU {r.get('surface_iou', float('nan')):.3f}, Dice {r.get('surface_dice', float('nan')):.3f}, "
               f"MAE {r.get('surface_mae', float('nan')):.3f}")
-        print(f"  {'class':<14}{'precision':>10}{'recall':>10}{'F1':>8}{'support':>9}")
-        for c, name in enumerate(names):
+        print(f"  {'class':<20}{'precision':>10}{'recall':>10}{'F1':>8}{'support':>9}")
+        for c, name in enumerate(LABEL_NAMES):
             pc = r["per_class"][str(c)]
-            print(f"  {name:<14}{pc['precision']:>10.3f}{pc['recall']:>10.3f}{pc['f1']:>8.3f}{pc['support']:>9d}")
+            print(f"  {name:<20}{pc['precision']:>10.3f}{pc['recall']:>10.3f}{pc['f1']:>8.3f}{pc['support']:>9d}")
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from .data import FrameDataset
-    from .train import HELD_OUT, evaluate_model, load_run, uses_camera
+    from .train import HELD_OUT, evaluate_model, load_run
 
     model, cfg, _ = load_run(args.run)
     splits = None if args.all else HELD_OUT
     sequences = _open(args, splits)
-    report = evaluate_model(model, FrameDataset(sequences, cfg.data, use_camera=uses_camera(cfg)), cfg.batch_size)
+    report = evaluate_model(model, FrameDataset(sequences, cfg.data, use_camera=cfg.uses_camera), cfg.batch_size)
     if args.json:
         print(json.dumps(report))
     else:
@@ -289,11 +270,11 @@ def _cmd_ablate(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from .bench import FULL_BENCH, QUICK_BENCH, run_bench
+    from .bench import load_bench_config, run_bench
 
-    cfg = FULL_BENCH if args.full else QUICK_BENCH
+    cfg = load_bench_config(args.config, full=args.full)
     summary = run_bench(args.out, cfg, data=args.data, reuse=args.reuse,
-                        progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=False))
+                        progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=desc.startswith("bench")))
     print((Path(args.out) / "tables.md").read_text())
     loc, rt = summary["localization"], summary["runtime_ms"]
     for ego in ("static", "dynamic"):
@@ -316,8 +297,17 @@ def _data_arguments(p: argparse.ArgumentParser, positional: bool = False) -> Non
     p.add_argument("--source-config", help="reader configuration (TOML: GhostConfig, RadarScenesConfig or RosbagConfig fields)")
 
 
+def _threads_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch threads (default 1: fastest when other work shares the cores; try the number of cores on a "
+                        "quiet machine)")
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     parser = argparse.ArgumentParser(prog="nlos", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"nlos-radar {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("scene", help="print a scene's reflector segments and bounds")
@@ -327,11 +317,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("paths", help="every one-way specular path between two points")
     p.add_argument("scene", help="scene file (TOML)")
-    p.add_argument("--from", dest="origin", type=_point, required=True, metavar="X,Y")
-    p.add_argument("--to", dest="target", type=_point, required=True, metavar="X,Y")
-    p.add_argument("--max-reflections", type=int, default=2)
-    p.add_argument("--height", type=float, default=0.6, help="height of both points (m), default the radar's")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--from", dest="origin", type=_point, required=True, metavar="X,Y",
+                   help="start point in the scene's world frame (m), e.g. --from -8,-1")
+    p.add_argument("--to", dest="target", type=_point, required=True, metavar="X,Y", help="end point in the world frame (m)")
+    p.add_argument("--max-reflections", type=int, default=2, metavar="K",
+                   help="most specular reflections per path (default 2; 0: the direct path only)")
+    p.add_argument("--height", type=float, default=0.6, help="height of both points above the ground (m), default the radar's")
+    p.add_argument("--json", action="store_true", help='print {"paths": [{"reflectors", "points", "length"}, ...]}')
     p.set_defaults(func=_cmd_paths)
 
     p = sub.add_parser("view", help="draw one frame: a scene's demo scenario, or a dataset file's frame")
@@ -340,19 +332,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="scene mode: demo scenario seed")
     p.add_argument("--time", type=float, default=3.0, help="scene mode: time in the demo scenario (s)")
     p.add_argument("--ego-speed", type=float, default=0.0, help="scene mode: ego speed (km/h), 0 for ego-static")
-    p.add_argument("--out", default="frame.png")
+    p.add_argument("--out", default="frame.png", help="picture to write (PNG; default frame.png)")
     p.set_defaults(func=_cmd_view)
 
     p = sub.add_parser("generate", help="generate a labelled dataset of sampled scenarios")
     p.add_argument("--out", required=True, help="dataset directory (created; a re-run resumes)")
-    p.add_argument("--scenes", nargs="+", default=[str(SCENES / "b1.toml"), str(SCENES / "b2.toml")],
-                   help="one scene file per layout (default: the built-in B1 and B2)")
+    p.add_argument("--scenes", nargs="+", help="one scene file per layout (default: the built-in B1 and B2)")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--split", choices=["paper"], default="paper", help="the paper's split (124 scenarios)")
     group.add_argument("--scenarios", type=int, help="this many scenarios in the paper's proportions")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
     p.add_argument("--workers", type=int, default=1, help="worker processes")
-    p.add_argument("--config", help="generation configuration (TOML)")
+    p.add_argument("--config", help="generation configuration (TOML: [simulation], [sampler], [camera], [lidar], ...)")
     p.set_defaults(func=_cmd_generate)
 
     p = sub.add_parser("train", help="train the fusion model")
@@ -360,36 +351,42 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument("--config", help="training configuration (TOML), over the defaults or --quick")
     p.add_argument("--quick", action="store_true", help="the small configuration that trains in minutes")
+    _threads_argument(p)
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("evaluate", help="score a trained run: points and surface, ego-static and ego-dynamic")
-    p.add_argument("--run", required=True)
+    p.add_argument("--run", required=True, help="run directory written by nlos train (its best.pt and configuration)")
     _data_arguments(p)
     p.add_argument("--all", action="store_true", help="every scenario, not only the held-out ones")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    _threads_argument(p)
     p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("ablate", help="train the ablation variants (supp. Tables 4 and 6)")
     _data_arguments(p)
-    p.add_argument("--out", required=True)
-    p.add_argument("--which", nargs="+", default=["table4", "table6"], choices=["table4", "table6"])
-    p.add_argument("--config")
-    p.add_argument("--quick", action="store_true")
+    p.add_argument("--out", required=True, help="directory of the runs, one per variant, and ablations.json")
+    p.add_argument("--which", nargs="+", default=["table4", "table6"], choices=["table4", "table6"],
+                   help="table4: w/o camera, w/o aux loss; table6: the Q/K/V modality assignments (default both)")
+    p.add_argument("--config", help="training configuration (TOML) of the variants' base, over the defaults or --quick")
+    p.add_argument("--quick", action="store_true", help="the small configuration that trains in minutes")
+    _threads_argument(p)
     p.set_defaults(func=_cmd_ablate)
 
     p = sub.add_parser("bench", help="the paper's whole evaluation: data, training, baselines, tracer, tables")
     size = p.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_true", help="16 scenarios and the quick model (the default)")
     size.add_argument("--full", action="store_true", help="the paper-sized split and the default model")
+    p.add_argument("--config", help="benchmark configuration (TOML: BenchConfig fields), over --quick or --full")
     p.add_argument("--out", default="results", help="output directory (default: results/)")
     p.add_argument("--data", help="an existing dataset directory (default: OUT/data, generated when missing)")
     p.add_argument("--reuse", action="store_true",
                    help="keep the runs in OUT/runs that finished with the same configuration (resume, re-score)")
+    _threads_argument(p)
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("stats", help="the realism report of a dataset beside the paper's figures")
     _data_arguments(p, positional=True)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=_cmd_stats)
     return parser
 
@@ -412,6 +409,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(_glue_coordinates(sys.argv[1:] if argv is None else list(argv)))
     if getattr(args, "max_reflections", 0) < 0:
         parser.error("--max-reflections must be >= 0")
+    if getattr(args, "threads", None) is not None:
+        import torch
+
+        torch.set_num_threads(args.threads)
     try:
         return args.func(args)
     except (ConfigError, DatasetError, FileNotFoundError) as exc:

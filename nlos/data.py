@@ -17,23 +17,19 @@ from torch.utils.data import Dataset
 
 from sim.camera import CameraConfig, unproject
 from sim.dataset import DatasetError
+from sim.labels import Label
+from sim.schema import Schema
 
 from .bev import BevConfig
 from .datasets import Sequence
+from .features import POINT_FEATURES
 from .labels import compensate, local_tangents, radar_poses, splat_surface
 
-__all__ = ["DataConfig", "FrameDataset", "collate", "camera_rays", "POINT_FEATURES", "N_CLASSES", "N_SEMANTIC"]
-
-#: Per-point input features, in order: x, y (m, current radar frame), doppler (m/s), rcs (dBsm),
-#: age (s, 0 for the current frame).
-POINT_FEATURES = ("x", "y", "doppler", "rcs", "age")
-N_CLASSES = 6
-N_SEMANTIC = 6
-FIRST_SURFACE = 4
+__all__ = ["DataConfig", "FrameDataset", "collate", "camera_rays"]
 
 
 @dataclass(frozen=True)
-class DataConfig:
+class DataConfig(Schema):
     """How samples are built.
 
     ``history``: K, frames accumulated (the current one included); ``surface_past`` and
@@ -133,7 +129,7 @@ class FrameDataset(Dataset):
         if key not in self._surface:
             cfg = self.config
             frames = range(k - cfg.surface_past, k + cfg.surface_future + 1)
-            pts, _, _ = self._accumulate(si, k, frames, keep=lambda lab: lab == FIRST_SURFACE)
+            pts, _, _ = self._accumulate(si, k, frames, keep=lambda lab: lab == Label.FIRST_SURFACE)
             xy = pts[:, :2]
             tangent = local_tangents(xy, cfg.tangent_radius)
             self._surface[key] = splat_surface(xy, tangent, cfg.bev, cfg.sigma_parallel, cfg.sigma_perp).astype(np.float16)

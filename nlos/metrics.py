@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["confusion", "point_metrics", "surface_metrics", "match", "LocalizationScore", "reflector_errors", "EarlyDetection"]
+__all__ = ["confusion", "point_metrics", "surface_metrics", "match", "ratio_interval", "LocalizationScore", "reflector_errors",
+           "EarlyDetection"]
+
+#: Bootstrap resamples of the confidence intervals, and their seed (intervals are reproducible).
+BOOTSTRAP_RESAMPLES = 2000
+BOOTSTRAP_SEED = 0
 
 
 def confusion(pred: np.ndarray, true: np.ndarray, n_classes: int) -> np.ndarray:
@@ -73,12 +78,45 @@ def match(estimates: np.ndarray, truth: np.ndarray, gate: float) -> tuple[np.nda
     return ei[ok], gi[ok], d[ei[ok], gi[ok]]
 
 
+def ratio_interval(numerator: np.ndarray, denominator: np.ndarray, level: float = 0.95,
+                   resamples: int = BOOTSTRAP_RESAMPLES, seed: int = BOOTSTRAP_SEED) -> tuple[float, float]:
+    """Percentile bootstrap interval of ``sum(numerator) / sum(denominator)`` over clusters.
+
+    Each entry is one cluster (a pedestrian, a scenario) with its summed numerator and
+    denominator; clusters are resampled with replacement, so correlated frames of one cluster
+    stay together. NaN (no interval) with fewer than two clusters.
+    """
+    numerator, denominator = np.asarray(numerator, dtype=float), np.asarray(denominator, dtype=float)
+    k = len(numerator)
+    if k < 2:
+        return float("nan"), float("nan")
+    pick = np.random.default_rng(seed).integers(0, k, size=(resamples, k))
+    num, den = numerator[pick].sum(1), denominator[pick].sum(1)
+    ratios = num[den > 0] / den[den > 0]
+    if not len(ratios):
+        return float("nan"), float("nan")
+    lo, hi = np.quantile(ratios, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
+
+
+def _by_key(keys: list, values=None) -> tuple[list, np.ndarray, np.ndarray]:
+    """Distinct keys (first-seen order), the sum of ``values`` per key (ones without) and the count."""
+    index: dict = {}
+    ids = np.array([index.setdefault(k, len(index)) for k in keys], dtype=np.int64)
+    weights = np.ones(len(ids)) if values is None else np.asarray(values, dtype=float)
+    n = len(index)
+    return list(index), np.bincount(ids, weights, minlength=n), np.bincount(ids, minlength=n).astype(float)
+
+
 class LocalizationScore:
     """Accumulates Eq. 3 errors, recall and false positives over frames.
 
     Each frame gives the estimates, the ground-truth pedestrians, whether each is NLOS and whether
     it is *evaluable* (the radar observed it in that frame). Estimates matched to a pedestrian the
-    radar did not observe count neither way; unmatched estimates are false positives.
+    radar did not observe count neither way; unmatched estimates are false positives. With
+    pedestrian ``ids`` and the frame's ``group`` (its scenario), :meth:`result` also counts the
+    distinct pedestrians and gives 95 % bootstrap intervals: errors and recalls over pedestrians,
+    false positives per frame over groups.
     """
 
     def __init__(self, gate: float):
@@ -87,24 +125,37 @@ class LocalizationScore:
         self.truth = {"los": 0, "nlos": 0}
         self.false_positives = 0
         self.frames = 0
+        self._scored: dict[str, list] = {"los": [], "nlos": []}
+        self._hit: dict[str, list] = {"los": [], "nlos": []}
+        self._group_frames: list = []
+        self._group_fp: list[int] = []
 
-    def add(self, estimates: np.ndarray, truth: np.ndarray, nlos: np.ndarray, evaluable: np.ndarray) -> np.ndarray:
-        """Score one frame; returns the matched ground-truth indices (evaluable or not)."""
+    def add(self, estimates: np.ndarray, truth: np.ndarray, nlos: np.ndarray, evaluable: np.ndarray,
+            ids: list | None = None, group=None) -> np.ndarray:
+        """Score one frame; returns the matched ground-truth indices (evaluable or not).
+
+        ``ids``: a hashable identity per ground-truth pedestrian (default: its index in this frame).
+        """
         ei, gi, d = match(estimates, truth, self.gate)
+        ids = list(range(len(truth))) if ids is None else list(ids)
         self.frames += 1
         for kind, flag in (("los", False), ("nlos", True)):
             mine = evaluable & (nlos == flag)
             self.truth[kind] += int(mine.sum())
             hit = mine[gi]
             self.errors[kind] += d[hit].tolist()
+            self._scored[kind] += [ids[p] for p in np.flatnonzero(mine)]
+            self._hit[kind] += [ids[p] for p in gi[hit]]
         self.false_positives += len(estimates) - len(ei)
+        self._group_frames.append(group)
+        self._group_fp.append(len(estimates) - len(ei))
         return gi
 
     def result(self) -> dict:
         def mean(v):
             return float(np.mean(v)) if v else float("nan")
 
-        return {
+        out = {
             "los_error_m": mean(self.errors["los"]),
             "nlos_error_m": mean(self.errors["nlos"]),
             "los_recall": len(self.errors["los"]) / self.truth["los"] if self.truth["los"] else float("nan"),
@@ -114,6 +165,20 @@ class LocalizationScore:
             "nlos_pedestrian_frames": self.truth["nlos"],
             "frames": self.frames,
         }
+        ci = {}
+        for kind in ("los", "nlos"):
+            scored, _, frames = _by_key(self._scored[kind])
+            hit, err_sum, hits = _by_key(self._hit[kind], self.errors[kind])
+            out[f"{kind}_pedestrians"] = len(scored)
+            ci[f"{kind}_error_m"] = ratio_interval(err_sum, hits)
+            # every scored pedestrian, hit or not, is a cluster of the recall: its hits over its frames
+            hits_of = dict(zip(hit, hits))
+            ci[f"{kind}_recall"] = ratio_interval([hits_of.get(k, 0.0) for k in scored], frames)
+        groups, fp, frames = _by_key(self._group_frames, self._group_fp)
+        out["groups"] = len(groups)
+        ci["false_positives_per_frame"] = ratio_interval(fp, frames)
+        out["ci95"] = ci
+        return out
 
 
 def reflector_errors(points: np.ndarray, normals: np.ndarray, clusters: np.ndarray, walls: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -174,4 +239,5 @@ class EarlyDetection:
             "early_detection_s": float(np.mean(gaps)) if gaps else float("nan"),
             "pedestrians": len(both),
             "stepping_out": sum(self.emerging.values()),
+            "ci95": {"early_detection_s": ratio_interval(gaps, np.ones(len(gaps)))},
         }

@@ -10,17 +10,25 @@ assignment (Eq. 6-7, supp. Table 6) at 1/4 BEV resolution; a decoder back to ful
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from sim.schema import FieldError, spec
+from sim.schema import FieldError, Schema, spec
 
 from .bev import BevConfig
-from .data import N_CLASSES, N_SEMANTIC, POINT_FEATURES
 
-__all__ = ["ModelConfig", "FusionModel", "Outputs", "count_parameters", "macs_per_frame", "QKV_ASSIGNMENTS"]
+if TYPE_CHECKING:
+    from .train import TrainConfig
+from sim.labels import N_CLASSES, N_SEMANTIC
+
+__all__ = ["ModelConfig", "FusionModel", "Outputs", "ARCHITECTURES", "build_model", "count_parameters", "macs_per_frame",
+           "QKV_ASSIGNMENTS"]
+
+#: Point classifiers: the fusion model and the learned baselines of paper Table 2.
+ARCHITECTURES = ("fusion", "pointnet2", "point_transformer")
 
 #: supp. Table 6: (query, key, value) modality assignments.
 QKV_ASSIGNMENTS = (
@@ -36,7 +44,7 @@ _MODALITIES = ("radar", "camera")
 
 
 @dataclass(frozen=True)
-class ModelConfig:
+class ModelConfig(Schema):
     """Sizes and switches. ``use_camera=False`` is the radar-only variant (supp. Table 4)."""
 
     channels: int = spec(32, min=4, max=1024)
@@ -199,7 +207,6 @@ class FusionModel(nn.Module):
 
     def __init__(self, bev: BevConfig, cfg: ModelConfig):
         super().__init__()
-        cfg._check()
         self.bev, self.cfg = bev, cfg
         c = cfg.channels
         h, w = bev.shape
@@ -237,9 +244,7 @@ class FusionModel(nn.Module):
         q = batch["query"]
         pts = batch["points"][q]
         # grid_sample wants (u, v) = (y, x) normalised to [-1, 1]: B x 1 x M_b x 2 per sample
-        hh, ww = self.bev.shape
-        u = (pts[:, 1] - self.bev.y_min) / (ww * self.bev.resolution) * 2 - 1
-        v = (pts[:, 0] - self.bev.x_min) / (hh * self.bev.resolution) * 2 - 1
+        u, v = self.bev.normalised(pts[:, :2])
         qb = batch["batch"][q]
         # the point head sees the fused map at full and at 1/2 resolution (Eq. 8)
         sampled = bev.new_zeros(len(q), bev.shape[1] + mid.shape[1])
@@ -252,6 +257,19 @@ class FusionModel(nn.Module):
                 sampled[m] = torch.cat([fine, coarse]).T
         logits = self.point_head(torch.cat([sampled, _point_inputs(pts, self.bev)], 1))
         return Outputs(logits, surface, semantic)
+
+
+def build_model(cfg: TrainConfig) -> nn.Module:
+    """The network a training configuration describes (its ``architecture``, grid and sizes)."""
+    if cfg.architecture == "pointnet2":
+        from .baselines.pointnet2 import PointNet2, PointNet2Config
+
+        return PointNet2(PointNet2Config())
+    if cfg.architecture == "point_transformer":
+        from .baselines.point_transformer import PointTransformer, PointTransformerConfig
+
+        return PointTransformer(PointTransformerConfig())
+    return FusionModel(cfg.data.bev, cfg.model)
 
 
 def count_parameters(model: nn.Module) -> int:

@@ -19,7 +19,7 @@ from scipy.ndimage import gaussian_filter, map_coordinates
 from sklearn.cluster import DBSCAN
 
 from sim.geometry import first_crossing
-from sim.schema import spec
+from sim.schema import Schema, spec
 
 from .bev import BevConfig
 
@@ -31,7 +31,7 @@ FIRST, THIRD = 1, 3
 
 
 @dataclass(frozen=True)
-class TracerConfig:
+class TracerConfig(Schema):
     """DBSCAN radii (m) and minimum cluster sizes; reflector search step, evidence window and
     threshold; merge radius (m) of the final set."""
 

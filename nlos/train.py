@@ -21,19 +21,17 @@ import torch.nn.functional as F
 from torch.utils.data import DataLoader
 
 from sim.dataset import DatasetError
-from sim.schema import from_dict, load_toml, spec, to_dict
+from sim.labels import N_CLASSES
+from sim.schema import Schema, from_dict, load_over, spec, to_dict
 
 from .bev import BevConfig
-from .data import N_CLASSES, DataConfig, FrameDataset, collate
+from .data import DataConfig, FrameDataset, collate
 from .datasets import Sequence, open_dataset
 from .metrics import confusion, point_metrics, surface_metrics
-from .model import FusionModel, ModelConfig, count_parameters, macs_per_frame
+from .model import ARCHITECTURES, ModelConfig, build_model, count_parameters, macs_per_frame
 
-__all__ = ["TrainConfig", "QUICK", "ARCHITECTURES", "build_model", "uses_camera", "load_train_config", "train", "load_run",
-           "predict", "evaluate_model", "ablation_configs", "TRAIN_SPLITS", "HELD_OUT"]
-
-#: Point classifiers ``train`` can fit: the fusion model and the learned baselines of paper Table 2.
-ARCHITECTURES = ("fusion", "pointnet2", "point_transformer")
+__all__ = ["TrainConfig", "QUICK", "load_train_config", "train", "load_run", "predict", "evaluate_model", "ablation_configs",
+           "TRAIN_SPLITS", "HELD_OUT"]
 
 #: Splits of the paper's protocol: the model trains on ``train`` and is scored on the rest
 #: (``test`` is the Radar Ghost Dataset's name for its evaluation split).
@@ -42,7 +40,7 @@ HELD_OUT = ("val", "eval", "test")
 
 
 @dataclass(frozen=True)
-class TrainConfig:
+class TrainConfig(Schema):
     """Optimisation and loss settings, with the data and model configurations.
 
     ``architecture``: the fusion model, or a baseline point classifier (Kraus et al.'s
@@ -64,9 +62,13 @@ class TrainConfig:
     aux_loss: bool = True
     class_weighting: bool = True
     seed: int = 0
-    threads: int = spec(2, min=1, max=256)
     train_frame_stride: int = spec(1, min=1, max=1000)
     eval_frame_stride: int = spec(1, min=1, max=1000)
+
+    @property
+    def uses_camera(self) -> bool:
+        """Whether the network reads camera images (the fusion model with its camera branch)."""
+        return self.architecture == "fusion" and self.model.use_camera
 
 
 #: The ``--quick`` configuration: a coarser grid and a small model that train in minutes on 2 cores.
@@ -79,37 +81,9 @@ QUICK = TrainConfig(
 )
 
 
-def build_model(cfg: TrainConfig) -> torch.nn.Module:
-    """The network a configuration describes."""
-    if cfg.architecture == "pointnet2":
-        from .baselines.pointnet2 import PointNet2, PointNet2Config
-
-        return PointNet2(PointNet2Config())
-    if cfg.architecture == "point_transformer":
-        from .baselines.point_transformer import PointTransformer, PointTransformerConfig
-
-        return PointTransformer(PointTransformerConfig())
-    return FusionModel(cfg.data.bev, cfg.model)
-
-
-def uses_camera(cfg: TrainConfig) -> bool:
-    return cfg.architecture == "fusion" and cfg.model.use_camera
-
-
 def load_train_config(path: str | Path | None, quick: bool = False) -> TrainConfig:
     """Defaults (or :data:`QUICK`), overridden by a TOML file's fields."""
-    base = QUICK if quick else TrainConfig()
-    if path is None:
-        return base
-    merged = _merge(to_dict(base), load_toml(path))
-    return from_dict(TrainConfig, merged, source=str(path))
-
-
-def _merge(base: dict, over: dict) -> dict:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _merge(base[k], v) if isinstance(v, dict) and isinstance(base.get(k), dict) else v
-    return out
+    return load_over(TrainConfig, QUICK if quick else TrainConfig(), path)
 
 
 def _class_weights(sequences: list[Sequence]) -> torch.Tensor:
@@ -209,14 +183,13 @@ def train(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
-    torch.set_num_threads(cfg.threads)
     sequences = open_dataset(data) if not isinstance(data, list) else data
     train_seqs = [s for s in sequences if s.split in TRAIN_SPLITS]
     held_seqs = [s for s in sequences if s.split in HELD_OUT]
     if not train_seqs:
         raise DatasetError(f"{data}: no sequences in the training split {TRAIN_SPLITS}")
-    train_set = FrameDataset(train_seqs, cfg.data, use_camera=uses_camera(cfg), frame_stride=cfg.train_frame_stride)
-    held_set = FrameDataset(held_seqs or train_seqs, cfg.data, use_camera=uses_camera(cfg))
+    train_set = FrameDataset(train_seqs, cfg.data, use_camera=cfg.uses_camera, frame_stride=cfg.train_frame_stride)
+    held_set = FrameDataset(held_seqs or train_seqs, cfg.data, use_camera=cfg.uses_camera)
     model = build_model(cfg)
     n_params = count_parameters(model)
     macs = macs_per_frame(model, collate([train_set[i] for i in range(min(2, len(train_set)))]))

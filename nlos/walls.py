@@ -12,13 +12,13 @@ import numpy as np
 from sklearn.cluster import DBSCAN
 from sklearn.linear_model import LinearRegression, RANSACRegressor
 
-from sim.schema import spec
+from sim.schema import Schema, spec
 
 __all__ = ["WallFit", "fit_walls", "facing_normals"]
 
 
 @dataclass(frozen=True)
-class WallFit:
+class WallFit(Schema):
     """``eps`` (m), ``min_samples``: DBSCAN of the points; ``ransac_threshold`` (m),
     ``ransac_trials``, ``seed``: each line fit; ``max_lines``: lines taken from one cluster (one
     per wall of a corner); a line's inliers split where consecutive ones are more than

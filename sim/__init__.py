@@ -1,3 +1,48 @@
-"""Synthetic multipath radar simulator for NLOS pedestrian scenes (T-junction testbeds)."""
+"""Synthetic multipath radar simulator for NLOS pedestrian scenes (T-junction testbeds).
+
+The chain: a scene file -> :func:`load_scene` (meshes + planar reflectors) -> a scenario
+(:func:`sample_scenario`, or :func:`demo_scenario`) -> :class:`Simulator` (Embree-checked
+image-source :class:`Tracer`, FMCW radar model) -> labelled radar frames; ``sim.generate.generate`` writes
+whole datasets (:func:`read_scenario` reads a file back). Units SI, world frame the scene's own.
+
+Example::
+
+    import numpy as np
+    import sim
+
+    scene = sim.load_scene(sim.builtin_scene("b1.toml"))
+    paths = sim.Tracer(scene).specular_paths(np.array([-8.0, -1.0, 0.6]), np.array([[3.0, 8.0, 0.6]]), 2)
+    print(paths.length)                    # one-way path lengths (m), direct and via the walls
+
+    scenario = sim.demo_scenario(scene.spec, np.random.default_rng(0), ego_speed_kmh=10.0)
+    frame = sim.Simulator(scenario, sim.SimulationConfig(), seed=0).frame(3.0, np.random.default_rng(1))
+    det = frame.detections                 # radar points (x, y, doppler, rcs, snr), labels, provenance
+    print(len(det), np.bincount(det.label, minlength=len(sim.LABEL_NAMES)))
+
+Names are imported on first use, so ``import sim`` itself stays light. (A function named like its
+module, ``generate``, is not re-exported: ``import sim.generate`` would shadow it.)
+"""
+
+from __future__ import annotations
+
+from .lazy import lazy_exports
 
 __version__ = "0.1.0"
+
+#: Public names and the module that defines each.
+_EXPORTS = {
+    "load_scene": "sim.scene", "build_scene": "sim.scene", "builtin_scene": "sim.scene", "scenes_by_layout": "sim.scene",
+    "SceneSpec": "sim.scene", "Scene": "sim.scene",
+    "Tracer": "sim.raytrace", "Returns": "sim.raytrace",
+    "RadarConfig": "sim.radar", "Detections": "sim.radar",
+    "Simulator": "sim.simulator", "SimulationConfig": "sim.simulator", "RadarFrame": "sim.simulator",
+    "ScenarioSpec": "sim.scenario", "SamplerConfig": "sim.scenario", "sample_scenario": "sim.scenario",
+    "demo_scenario": "sim.scenario", "split_plan": "sim.scenario",
+    "Camera": "sim.camera", "CameraConfig": "sim.camera", "Lidar": "sim.lidar", "LidarConfig": "sim.lidar",
+    "GenerationConfig": "sim.generate",
+    "read_scenario": "sim.dataset", "read_manifest": "sim.dataset", "DatasetError": "sim.dataset",
+    "realism_report": "sim.stats", "ConfigError": "sim.schema",
+    "Label": "sim.labels", "LABEL_NAMES": "sim.labels", "Semantic": "sim.labels",
+}
+__all__ = ["__version__", *_EXPORTS]
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

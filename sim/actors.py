@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .route import Route, SpeedProfile, Trajectory
-from .schema import FieldError, spec
+from .schema import FieldError, Schema, spec
 
 __all__ = [
     "PART_NAMES",
@@ -46,7 +46,7 @@ _RCS_SHARE = np.array([0.35, 0.07, 0.06, 0.06, 0.04, 0.04, 0.09, 0.09, 0.10, 0.1
 
 
 @dataclass(frozen=True)
-class PedestrianSpec:
+class PedestrianSpec(Schema):
     """A pedestrian walking ``waypoints`` (world, m) at ``speed`` from ``start_time`` (s)."""
 
     waypoints: tuple[tuple[float, float], ...] = spec(min_length=2)
@@ -307,7 +307,7 @@ def body_mesh(states: list[BodyState]) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 
 @dataclass(frozen=True)
-class EgoSpec:
+class EgoSpec(Schema):
     """The ego vehicle: a route and a speed profile; static when every speed is zero.
 
     ``speed_knots`` are ``[time_s, speed_mps]`` pairs, linear in between. The ego reference point
@@ -365,7 +365,7 @@ class Ego:
 
 
 @dataclass(frozen=True)
-class OdometryConfig:
+class OdometryConfig(Schema):
     """Wheel-odometry errors: speed scale and noise, yaw-rate noise and a drifting yaw-rate bias."""
 
     rate_hz: float = spec(100.0, min=1.0, max=1000.0)

@@ -18,41 +18,28 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import IntEnum
 
 import numpy as np
 
+from .labels import SEMANTIC_CLASSES, Semantic
 from .raytrace import Occluder
 from .scene import TEXTURES, Scene
-from .schema import FieldError, spec
+from .schema import FieldError, Schema, spec
 
 __all__ = [
-    "Semantic", "SEMANTIC_CLASSES", "CameraConfig", "Lighting", "Appearance", "CameraFrame", "Camera",
+    "CameraConfig", "Lighting", "Appearance", "CameraFrame", "Camera",
     "intrinsics", "extrinsics", "pose_matrix", "unproject", "project", "pixel_rays",
     "triangle_semantics", "nearest_hit", "texture_albedo",
 ]
 
 
-class Semantic(IntEnum):
-    """Semantic class ids of camera pixels and lidar points (fixed; stored in datasets)."""
-
-    SKY = 0  # sky / background: the ray hits nothing
-    ROAD = 1  # scene objects of kind "road" (the ground plane)
-    SIDEWALK = 2  # kind "sidewalk" (slabs and curbs)
-    WALL = 3  # kind "wall"
-    PEDESTRIAN = 4  # any pedestrian body part
-    OBJECT = 5  # kind "object": extra static objects
-
-
-#: Class names indexed by id: ``SEMANTIC_CLASSES[Semantic.WALL] == "wall"``.
-SEMANTIC_CLASSES = tuple(c.name.lower() for c in Semantic)
 _KIND_SEMANTIC = {"road": Semantic.ROAD, "sidewalk": Semantic.SIDEWALK, "wall": Semantic.WALL, "object": Semantic.OBJECT}
 # the optical frame's axes as columns in the camera body frame (x forward, y left, z up)
 _OPTICAL_TO_BODY = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 
 @dataclass(frozen=True)
-class CameraConfig:
+class CameraConfig(Schema):
     """A camera. ``mount``: ``[x, y, z, yaw_deg, pitch_deg]`` in the ego frame (m, deg), yaw
     positive to the left, pitch positive looking down. ``hfov_deg``: horizontal field of view."""
 
@@ -336,7 +323,6 @@ class Camera:
     """Renders :class:`CameraFrame` s of one scene (static Embree scene and rays built once)."""
 
     def __init__(self, scene: Scene, config: CameraConfig):
-        config._check()
         self.scene = scene
         self.config = config
         self._rays = pixel_rays(config).reshape(-1, 3)  # H W x 3, optical frame

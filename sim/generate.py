@@ -20,14 +20,15 @@ import numpy as np
 
 from . import __version__
 from .actors import body_mesh, odometry
-from .camera import SEMANTIC_CLASSES, Appearance, Camera, CameraConfig, Lighting
+from .camera import Appearance, Camera, CameraConfig, Lighting
 from .dataset import DatasetError, read_scenario, write_manifest, write_scenario
 from .lidar import Lidar, LidarConfig
 from .radar import KIND_NOISE
-from .raytrace import LABEL_NAMES, Kind
+from .labels import LABEL_NAMES, SEMANTIC_CLASSES
+from .raytrace import Kind
 from .scenario import PlannedScenario, SamplerConfig, ScenarioSpec, sample_scenario
-from .scene import SceneSpec
-from .schema import from_dict, load_toml, spec, to_dict
+from .scene import SceneSpec, layout_name
+from .schema import Schema, from_dict, load_toml, spec, to_dict
 from .simulator import SimulationConfig, Simulator
 
 __all__ = ["GenerationConfig", "load_generation_config", "config_hash", "simulate_scenario", "generate", "Summary"]
@@ -37,7 +38,7 @@ DEPTH_SCALE = 1000.0
 
 
 @dataclass(frozen=True)
-class GenerationConfig:
+class GenerationConfig(Schema):
     """Everything that decides the content of a dataset besides the scenes and the seed.
 
     ``lidar_every``: store a lidar scan every that many frames (0: no lidar).
@@ -64,15 +65,11 @@ def config_hash(config: GenerationConfig, scenes: dict[str, SceneSpec]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def _layout_name(scene: SceneSpec) -> str:
-    return "B1" if scene.layout.far_side == "wall" else "B2"
-
-
 def simulate_scenario(
     plan: PlannedScenario, scenes: dict[str, SceneSpec], config: GenerationConfig, seed: int
 ) -> tuple[dict, dict[str, np.ndarray]]:
     """Sample and simulate one scenario; returns the file's ``(meta, arrays)``."""
-    scenario = sample_scenario(scenes, plan.ego, config.sampler, np.random.default_rng([seed, plan.index, 0]))
+    scenario = sample_scenario(scenes, plan.ego, config.sampler, np.random.default_rng([seed, plan.index, 0]), plan.layout)
     sim = Simulator(scenario, config.simulation, seed=seed * 100_003 + plan.index)
     times = sim.frame_times()
     odo = odometry(sim.ego, times, config.simulation.odometry, np.random.default_rng([seed, plan.index, 2]))
@@ -145,7 +142,7 @@ def simulate_scenario(
         "index": plan.index,
         "split": plan.split,
         "ego": plan.ego,
-        "layout": _layout_name(scenario.scene),
+        "layout": layout_name(scenario.scene),
         "seed": seed,
         "config_hash": config_hash(config, scenes),
         "project_version": __version__,

@@ -4,7 +4,7 @@ Feeds the paper's LiDAR-based labelling path (DBSCAN + RANSAC wall extraction, s
 rule used on real data can be scored against the exact simulated labels. Lidar frame: x forward,
 y left, z up (metres), mounted at ``[x, y, z, yaw_deg]`` in the ego frame. Ring ``i`` has
 elevation ``linspace(min_deg, max_deg, channels)[i]`` (ring 0 lowest); azimuth is positive to the
-left. Each return is labelled with :data:`sim.camera.SEMANTIC_CLASSES` ids, the scene object id
+left. Each return is labelled with :data:`sim.labels.SEMANTIC_CLASSES` ids, the scene object id
 (pedestrian ``i``: ``len(scene.objects) + i``) and the pedestrian instance id.
 """
 
@@ -15,16 +15,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .camera import Semantic, nearest_hit, pose_matrix, triangle_semantics
+from .camera import nearest_hit, pose_matrix, triangle_semantics
+from .labels import Semantic
 from .raytrace import Occluder
 from .scene import Scene
-from .schema import FieldError, spec
+from .schema import FieldError, Schema, spec
 
 __all__ = ["LidarConfig", "LidarScan", "Lidar", "ring_elevations", "azimuths", "beam_directions", "lidar_to_world"]
 
 
 @dataclass(frozen=True)
-class LidarConfig:
+class LidarConfig(Schema):
     """A spinning lidar; a 2D (single-plane) lidar is ``channels = 1`` with ``min_deg = max_deg``.
 
     ``azimuth_min_deg``/``azimuth_max_deg``: the horizontal span (a full 360 deg turn by default);
@@ -102,7 +103,6 @@ class Lidar:
     """Scans one scene (static Embree scene and beam directions built once)."""
 
     def __init__(self, scene: Scene, config: LidarConfig):
-        config._check()
         self.scene = scene
         self.config = config
         beams = beam_directions(config)

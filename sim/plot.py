@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .raytrace import LABEL_NAMES, Label
+from .labels import LABEL_NAMES, Label
 
 __all__ = ["LABEL_COLOURS", "SEMANTIC_COLOURS", "draw_bev", "draw_semantic", "radar_to_world"]
 

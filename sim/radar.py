@@ -16,8 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .raytrace import Kind, Label, Returns
-from .schema import spec
+from .labels import Label
+from .raytrace import Kind, Returns
+from .schema import Schema, spec
 
 __all__ = ["ClutterConfig", "RadarConfig", "Detections", "detect", "SPEED_OF_LIGHT", "KIND_NOISE"]
 
@@ -45,14 +46,15 @@ def window_power(delta: np.ndarray, window: str) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class ClutterConfig:
+class ClutterConfig(Schema):
     """Clutter sources besides the traced geometry.
 
     ``false_alarms`` is the mean number of noise detections per frame (Poisson);
     ``ground_density`` the number of static ground scatterers (gravel, drains, joints) per m^2 of
     scene with mean RCS ``ground_rcs_dbsm``; ``curb_rcs_dbsm`` the RCS of a 1 m length of curb,
     sampled every ``curb_spacing`` metres. Fluctuation: RCS draws are chi-square with
-    ``2 * dof`` degrees of freedom (dof 1: Swerling I/II, 2: Swerling III/IV).
+    ``2 * dof`` degrees of freedom (dof 1: Swerling I/II, 2: Swerling III/IV; a very large dof
+    approaches a steady target, Swerling 0).
     """
 
     false_alarms: float = spec(1.0, min=0.0, max=1000.0)
@@ -60,12 +62,12 @@ class ClutterConfig:
     ground_rcs_dbsm: float = spec(-27.0, min=-60.0, max=10.0)
     curb_rcs_dbsm: float = spec(-38.0, min=-80.0, max=10.0)
     curb_spacing: float = spec(0.25, gt=0.0, max=10.0)
-    pedestrian_dof: int = spec(1, min=1, max=50)
-    surface_dof: int = spec(2, min=1, max=50)
+    pedestrian_dof: int = spec(1, min=1, max=10**6)
+    surface_dof: int = spec(2, min=1, max=10**6)
 
 
 @dataclass(frozen=True)
-class RadarConfig:
+class RadarConfig(Schema):
     """Sensor and signal-processing parameters (SI units, angles in degrees at this boundary)."""
 
     carrier_hz: float = spec(77e9, min=1e9, max=300e9)

@@ -23,12 +23,11 @@ from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
 from .geometry import crosses_any, mirror
+from .labels import Label
 from .scene import Reflectors, Scene
 
 __all__ = [
     "Kind",
-    "Label",
-    "LABEL_NAMES",
     "Occluder",
     "SpecularPaths",
     "Scatterers",
@@ -48,21 +47,6 @@ class Kind(IntEnum):
     SURFACE = 1  # diffuse patch of a wall or static object
     GROUND = 2  # curb or road clutter
     LOOP = 3  # no diffuse scatterer: a pure specular loop back to the radar
-
-
-class Label(IntEnum):
-    """Point classes (DESIGN.md, paper supp. 1.3)."""
-
-    NONE = 0
-    FIRST = 1
-    SECOND = 2
-    THIRD = 3
-    FIRST_SURFACE = 4
-    THIRD_SURFACE = 5
-
-
-#: Class names by id.
-LABEL_NAMES = ("none", "1st bounce", "2nd bounce", "3rd bounce", "1st bounce surface", "3rd bounce surface")
 
 
 def label_from_chain(order: np.ndarray, kind: np.ndarray) -> np.ndarray:

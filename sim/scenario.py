@@ -19,7 +19,7 @@ import numpy as np
 from .actors import EgoSpec, PedestrianSpec
 from .route import SpeedProfile
 from .scene import Material, SceneSpec, TJunction, WallOverride, BUILTIN_MATERIALS
-from .schema import spec
+from .schema import Schema, spec
 
 __all__ = [
     "ScenarioSpec",
@@ -27,6 +27,7 @@ __all__ = [
     "SamplerConfig",
     "PAPER_CONFIGURATIONS",
     "PAPER_SPLIT",
+    "EGO_KINDS",
     "PlannedScenario",
     "split_plan",
     "sample_scenario",
@@ -35,7 +36,7 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class ScenarioSpec:
+class ScenarioSpec(Schema):
     """The scene, the ego vehicle, the pedestrians and the duration (s) of one scenario.
 
     ``kinds`` names each pedestrian's role (``los_approach``, ``los_leave``, ``nlos_left``,
@@ -72,6 +73,9 @@ PAPER_CONFIGURATIONS: tuple[tuple[str, int, int, int, int, int], ...] = (
     ("B2", 1, 0, 0, 1, 2),
 )
 
+#: Ego conditions: standing (``static``) or driving (``dynamic``).
+EGO_KINDS = ("static", "dynamic")
+
 #: The paper's split (Sec. 5): (ego condition, split name, scenarios).
 PAPER_SPLIT: tuple[tuple[str, str, int], ...] = (
     ("static", "train", 44),
@@ -82,7 +86,7 @@ PAPER_SPLIT: tuple[tuple[str, str, int], ...] = (
 
 
 @dataclass(frozen=True)
-class JitterConfig:
+class JitterConfig(Schema):
     """Per-scenario scene variation: uniform in +/- these ranges (m, deg, absolute, dB)."""
 
     wall_offset: float = spec(0.25, min=0.0, max=5.0)
@@ -93,7 +97,7 @@ class JitterConfig:
 
 
 @dataclass(frozen=True)
-class SamplerConfig:
+class SamplerConfig(Schema):
     """How scenarios are drawn.
 
     Ego-dynamic cruise speeds follow a normal distribution truncated to ``[ego_speed_min_kmh,
@@ -126,41 +130,72 @@ class SamplerConfig:
 
 @dataclass(frozen=True)
 class PlannedScenario:
-    """One entry of a generation plan."""
+    """One entry of a generation plan: ``ego`` one of :data:`EGO_KINDS`; ``layout`` the scene to
+    use (None: drawn with the configurations of supp. Table 2)."""
 
     index: int
-    ego: str  # "static" | "dynamic"
+    ego: str
     split: str
+    layout: str | None = None
 
 
-def split_plan(total: int | None = None) -> list[PlannedScenario]:
+def split_plan(total: int | None = None, held_out_layouts: tuple[str, ...] = ()) -> list[PlannedScenario]:
     """The paper's split (124 scenarios) or, for ``total``, the same proportions scaled.
 
     Every group keeps at least one scenario when ``total`` allows it; indices are consecutive.
+    ``held_out_layouts``: every held-out group (``val``, ``eval``) holds out each of these layouts
+    at least once, in the proportions of supp. Table 2 otherwise (moving scenarios from the same
+    ego condition's training group where needed), so that small plans score every layout.
     """
     counts = np.array([n for _, _, n in PAPER_SPLIT])
     if total is not None:
         if total < 1:
             raise ValueError(f"a plan needs at least one scenario, got {total}")
-        share = counts / counts.sum() * total
-        counts = np.floor(share).astype(int)
-        if total >= len(counts):
-            counts = np.maximum(counts, 1)
-        # hand out what rounding left over (or take back) by the largest remainders
-        rest = share - counts
-        while counts.sum() < total:
-            i = int(np.argmax(rest))
-            counts[i] += 1
-            rest[i] = -1
-        while counts.sum() > total:
-            i = int(np.argmax(counts))
-            counts[i] -= 1
+        counts = _round_shares(counts / counts.sum() * total, total, 1 if total >= len(counts) else 0)
+    layouts: list[list[str | None]] = [[None] * int(n) for n in counts]
+    if held_out_layouts:
+        need = len(held_out_layouts)
+        for g, (ego, split, _) in enumerate(PAPER_SPLIT):
+            if split == "train":
+                continue
+            train = next(i for i, (e, s, _) in enumerate(PAPER_SPLIT) if e == ego and s == "train")
+            moved = min(max(0, need - counts[g]), max(0, counts[train] - 1))
+            counts[g] += moved
+            counts[train] -= moved
+            if counts[g] < need:
+                raise ValueError(f"{total} scenarios cannot hold out each of {held_out_layouts} in every held-out group")
+            layouts[train] = [None] * int(counts[train])
+            layouts[g] = _apportion(held_out_layouts, int(counts[g]))
     plan, index = [], 0
-    for (ego, split, _), n in zip(PAPER_SPLIT, counts):
-        for _ in range(int(n)):
-            plan.append(PlannedScenario(index, ego, split))
+    for (ego, split, _), group in zip(PAPER_SPLIT, layouts):
+        for layout in group:
+            plan.append(PlannedScenario(index, ego, split, layout))
             index += 1
     return plan
+
+
+def _round_shares(share: np.ndarray, n: int, minimum: int) -> np.ndarray:
+    """Integers near ``share`` that sum to ``n``, each at least ``minimum``: what rounding down
+    left over is handed out by the largest remainders (an excess is taken from the largest)."""
+    counts = np.maximum(np.floor(share).astype(int), minimum)
+    rest = share - counts
+    while counts.sum() < n:
+        i = int(np.argmax(rest))
+        counts[i] += 1
+        rest[i] = -1
+    while counts.sum() > n:
+        counts[int(np.argmax(counts))] -= 1
+    return counts
+
+
+def _apportion(layouts: tuple[str, ...], n: int) -> list[str]:
+    """``n`` layouts, each at least once, otherwise in their supp. Table 2 proportions, in the
+    order given."""
+    weight = np.array([sum(r[5] for r in PAPER_CONFIGURATIONS if r[0] == lay) for lay in layouts], dtype=float)
+    if not weight.any():
+        weight[:] = 1.0
+    counts = _round_shares(weight / weight.sum() * n, n, 1)
+    return [lay for lay, c in zip(layouts, counts) for _ in range(int(c))]
 
 
 def _jitter_scene(base: SceneSpec, cfg: JitterConfig, rng: np.random.Generator) -> SceneSpec:
@@ -273,19 +308,21 @@ def _pedestrian(
 
 
 def sample_scenario(
-    scenes: dict[str, SceneSpec], ego: str, cfg: SamplerConfig, rng: np.random.Generator
+    scenes: dict[str, SceneSpec], ego: str, cfg: SamplerConfig, rng: np.random.Generator, layout: str | None = None
 ) -> ScenarioSpec:
     """Draw one scenario.
 
     Args:
         scenes: available layouts by name ``"B1"``/``"B2"`` (scenes without a t_junction layout
             cannot be sampled). The configuration row of supp. Table 2 is drawn in proportion to
-            its count among the rows whose layout is available.
-        ego: ``"static"`` or ``"dynamic"``.
+            its count among the rows whose layout is available (only ``layout``'s, if given).
+        ego: one of :data:`EGO_KINDS`.
     """
-    if ego not in ("static", "dynamic"):
-        raise ValueError(f"ego must be 'static' or 'dynamic', got {ego!r}")
-    rows = [r for r in PAPER_CONFIGURATIONS if r[0] in scenes]
+    if ego not in EGO_KINDS:
+        raise ValueError(f"ego must be one of {EGO_KINDS}, got {ego!r}")
+    if layout is not None and layout not in scenes:
+        raise ValueError(f"the plan asks for layout {layout!r}, but the scenes are {sorted(scenes)}")
+    rows = [r for r in PAPER_CONFIGURATIONS if r[0] in scenes and layout in (None, r[0])]
     if not rows:
         raise ValueError(f"no scene for the paper's layouts among {sorted(scenes)}")
     weights = np.array([r[5] for r in rows], dtype=float)

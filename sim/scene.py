@@ -13,14 +13,16 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 import trimesh
 from scipy.spatial import ConvexHull
 
 from .geometry import convex_clip, cross2
-from .schema import ConfigError, FieldError, from_dict, load_toml, spec
+from .schema import ConfigError, FieldError, Schema, from_dict, load_toml, spec
 
 __all__ = [
     "Material",
@@ -34,6 +36,10 @@ __all__ = [
     "Scene",
     "load_scene",
     "build_scene",
+    "BUILTIN_SCENES",
+    "builtin_scene",
+    "layout_name",
+    "scenes_by_layout",
     "OBJECT_KINDS",
 ]
 
@@ -47,7 +53,7 @@ TEXTURES = ("plain", "brick", "concrete", "asphalt", "paving", "corrugated")
 
 
 @dataclass(frozen=True)
-class Material:
+class Material(Schema):
     """Radar and camera properties of a surface.
 
     Radar (77 GHz): ``reflection`` is the specular power reflection coefficient |Gamma|^2 (0-1);
@@ -81,7 +87,7 @@ BUILTIN_MATERIALS: dict[str, Material] = {
 
 
 @dataclass(frozen=True)
-class WallOverride:
+class WallOverride(Schema):
     """Changes to one wall of a layout.
 
     ``offset`` moves the road-facing face along its normal, away from the road when positive;
@@ -120,7 +126,7 @@ T_JUNCTION_WALLS = (
 
 
 @dataclass(frozen=True)
-class TJunction:
+class TJunction(Schema):
     """The paper's T-junction testbed (about 53.5 m x 33.5 m, 5.5 m roads).
 
     ``far_side = "wall"`` is layout B1 (a frontal wall closes the crossing road's far side);
@@ -163,7 +169,7 @@ class TJunction:
 
 
 @dataclass(frozen=True)
-class WallSpec:
+class WallSpec(Schema):
     """An explicit straight wall: a box around the centre line ``start -> end`` (world, m)."""
 
     name: str
@@ -184,7 +190,7 @@ class WallSpec:
 
 
 @dataclass(frozen=True)
-class ObjectSpec:
+class ObjectSpec(Schema):
     """An extra static object: an oriented box, or a mesh file (OBJ/PLY/GLB/STL) read by trimesh.
 
     Box: ``position`` is the centre of its base, ``size`` its (length, width, height) before the
@@ -211,7 +217,7 @@ class ObjectSpec:
 
 
 @dataclass(frozen=True)
-class SceneSpec:
+class SceneSpec(Schema):
     """A scene file: an optional parametric layout plus explicit walls and objects."""
 
     name: str
@@ -329,6 +335,35 @@ def load_scene(path: str | Path) -> Scene:
     path = Path(path)
     spec_ = from_dict(SceneSpec, load_toml(path), source=str(path))
     return build_scene(spec_, source=str(path))
+
+
+#: Files of the built-in scenes: the paper's testbeds B1 and B2.
+BUILTIN_SCENES = ("b1.toml", "b2.toml")
+
+
+def builtin_scene(name: str) -> Path:
+    """Path of a built-in scene file such as ``"b1.toml"``: package data of the installed
+    package (in a source checkout, ``sim/scenes`` is the top-level ``scenes/`` folder)."""
+    return Path(str(resources.files("sim") / "scenes" / name))
+
+
+def layout_name(spec: SceneSpec) -> str:
+    """The paper's name of a T-junction layout: ``"B1"`` (frontal wall) or ``"B2"`` (open far side)."""
+    return "B1" if spec.layout.far_side == "wall" else "B2"
+
+
+def scenes_by_layout(paths: Iterable[str | Path] | None = None) -> dict[str, SceneSpec]:
+    """Scene files keyed by :func:`layout_name`, one per layout (the built-in ones without ``paths``)."""
+    scenes: dict[str, SceneSpec] = {}
+    for path in paths if paths is not None else [builtin_scene(n) for n in BUILTIN_SCENES]:
+        spec_ = load_scene(path).spec
+        if spec_.layout is None:
+            raise ConfigError(f"{path}: field 'layout': the scenario sampler needs a t_junction layout")
+        name = layout_name(spec_)
+        if name in scenes:
+            raise ConfigError(f"{path}: a second scene with far_side = {spec_.layout.far_side!r}; give one per layout")
+        scenes[name] = spec_
+    return scenes
 
 
 # --- building -------------------------------------------------------------------------------

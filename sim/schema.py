@@ -1,9 +1,12 @@
 """Validated loading of frozen configuration dataclasses from TOML.
 
-Every configuration object of the project is a frozen dataclass whose fields carry their
-constraints in ``dataclasses.field(metadata=...)``. :func:`from_dict` is the single place where
-untrusted mappings (TOML tables) become such objects: unknown keys, wrong types and out-of-range
-values raise :class:`ConfigError` naming the file, the dotted field path and what was allowed.
+Every configuration object of the project is a frozen dataclass deriving from :class:`Schema`
+whose fields carry their constraints in ``dataclasses.field(metadata=...)`` (:func:`spec`). The
+rules run when the object is constructed, however it is made (a TOML file, code, or
+``dataclasses.replace``), followed by the class's cross-field ``_check`` hook. :func:`from_dict` is
+the single place where untrusted mappings (TOML tables) become such objects: unknown keys, wrong
+types and out-of-range values raise :class:`ConfigError` naming the file, the dotted field path and
+what was allowed.
 """
 
 from __future__ import annotations
@@ -18,20 +21,46 @@ from typing import Any, Mapping, TypeVar
 
 T = TypeVar("T")
 
-__all__ = ["ConfigError", "FieldError", "spec", "from_dict", "load_toml", "to_dict"]
+__all__ = ["ConfigError", "FieldError", "Schema", "spec", "from_dict", "load_toml", "load_over", "merge", "to_dict"]
 
 
 class ConfigError(ValueError):
     """Invalid configuration: the message names the file, the field and what was expected."""
 
 
-class FieldError(ValueError):
-    """Raised by a dataclass's ``_check`` hook for a cross-field problem in one of its fields."""
+class FieldError(ConfigError):
+    """A broken rule of one field (``field``: its path inside the object, e.g. ``gaps[1]``);
+    raised at construction, and by a ``_check`` hook for a cross-field problem. ``owner`` is the
+    class name, filled in by :class:`Schema`."""
 
-    def __init__(self, field: str, message: str):
+    def __init__(self, field: str, message: str, owner: str | None = None):
         super().__init__(message)
         self.field = field
         self.message = message
+        self.owner = owner
+
+    def __str__(self) -> str:
+        where = f"{self.owner}: " if self.owner else ""
+        return f"{where}field '{self.field}': {self.message}"
+
+
+class Schema:
+    """Base of every configuration dataclass: at construction each field's :func:`spec` rules
+    are checked, then the optional cross-field hook ``_check()`` (which raises
+    :class:`FieldError`). A subclass that needs its own ``__post_init__`` calls this one first."""
+
+    def __post_init__(self) -> None:
+        try:
+            for f in dataclasses.fields(self):  # type: ignore[arg-type]
+                if f.metadata:
+                    _check_rules(getattr(self, f.name), f.metadata, f.name)
+            check = getattr(self, "_check", None)
+            if check is not None:
+                check()
+        except FieldError as exc:
+            if exc.owner is None:
+                exc.owner = type(self).__name__
+            raise
 
 
 def spec(default: Any = dataclasses.MISSING, *, doc: str = "", factory: Any = None, **rules: Any) -> Any:
@@ -56,6 +85,21 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: file not found") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+
+
+def merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with the fields of ``over`` put in, tables merged recursively."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = merge(base[k], v) if isinstance(v, Mapping) and isinstance(base.get(k), Mapping) else v
+    return out
+
+
+def load_over(cls: type[T], base: T, path: str | Path | None) -> T:
+    """``base`` (an instance of ``cls``) with the fields a TOML file sets; ``base`` without a file."""
+    if path is None:
+        return base
+    return from_dict(cls, merge(to_dict(base), load_toml(path)), source=str(path))
 
 
 def from_dict(cls: type[T], data: Any, *, source: str, prefix: str = "") -> T:
@@ -163,27 +207,28 @@ def _convert(tp: Any, value: Any, source: str, path: str) -> Any:
     raise TypeError(f"unsupported configuration type {tp!r} at {path}")
 
 
-def _check_rules(value: Any, meta: Mapping[str, Any], source: str, path: str) -> None:
-    where = _where(source, path)
+def _check_rules(value: Any, meta: Mapping[str, Any], path: str) -> None:
+    """Raise :class:`FieldError` where ``value`` breaks a rule of ``meta`` (``path``: the field's)."""
     if "choices" in meta and value not in meta["choices"]:
         allowed = ", ".join(repr(c) for c in meta["choices"])
-        raise ConfigError(f"{where}: expected one of {allowed}, got {value!r}")
+        raise FieldError(path, f"expected one of {allowed}, got {value!r}")
     if isinstance(value, tuple):
         if "length" in meta and len(value) != meta["length"]:
-            raise ConfigError(f"{where}: expected {meta['length']} values, got {len(value)}")
+            raise FieldError(path, f"expected {meta['length']} values, got {len(value)}")
         if "min_length" in meta and len(value) < meta["min_length"]:
-            raise ConfigError(f"{where}: expected at least {meta['min_length']} values, got {len(value)}")
-    items = list(_numbers(value, path))
-    for v, p in items:
-        w = _where(source, p)
+            raise FieldError(path, f"expected at least {meta['min_length']} values, got {len(value)}")
+    bounded = any(k in meta for k in ("min", "max", "gt", "lt"))
+    for v, p in _numbers(value, path):
+        if bounded and v != v:
+            raise FieldError(p, f"expected a number{_range_hint(meta)}, got nan")
         if "min" in meta and v < meta["min"]:
-            raise ConfigError(f"{w}: expected a value >= {meta['min']}, got {v!r}{_range_hint(meta)}")
+            raise FieldError(p, f"expected a value >= {meta['min']}, got {v!r}{_range_hint(meta)}")
         if "max" in meta and v > meta["max"]:
-            raise ConfigError(f"{w}: expected a value <= {meta['max']}, got {v!r}{_range_hint(meta)}")
+            raise FieldError(p, f"expected a value <= {meta['max']}, got {v!r}{_range_hint(meta)}")
         if "gt" in meta and v <= meta["gt"]:
-            raise ConfigError(f"{w}: expected a value > {meta['gt']}, got {v!r}{_range_hint(meta)}")
+            raise FieldError(p, f"expected a value > {meta['gt']}, got {v!r}{_range_hint(meta)}")
         if "lt" in meta and v >= meta["lt"]:
-            raise ConfigError(f"{w}: expected a value < {meta['lt']}, got {v!r}{_range_hint(meta)}")
+            raise FieldError(p, f"expected a value < {meta['lt']}, got {v!r}{_range_hint(meta)}")
 
 
 def _numbers(value: Any, path: str):
@@ -196,13 +241,17 @@ def _numbers(value: Any, path: str):
 
 
 def _range_hint(meta: Mapping[str, Any]) -> str:
+    if not any(k in meta for k in ("min", "max", "gt", "lt")):
+        return ""
     lo = f"[{meta['min']}" if "min" in meta else (f"({meta['gt']}" if "gt" in meta else "(-inf")
     hi = f"{meta['max']}]" if "max" in meta else (f"{meta['lt']})" if "lt" in meta else "inf)")
     return f" (allowed range {lo}, {hi})"
 
 
 def _convert_dataclass(cls: Any, value: Any, source: str, path: str) -> Any:
-    if dataclasses.is_dataclass(value) and isinstance(value, cls):
+    if not issubclass(cls, Schema):
+        raise TypeError(f"{cls.__name__} is not a sim.schema.Schema dataclass: its rules would not run")
+    if isinstance(value, cls):
         return value
     if not isinstance(value, Mapping):
         raise ConfigError(f"{_where(source, path)}: expected a table, got {value!r}")
@@ -221,14 +270,8 @@ def _convert_dataclass(cls: Any, value: Any, source: str, path: str) -> Any:
             if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
                 raise ConfigError(f"{source}: missing required field '{fpath}' ({_type_name(hints[name])})")
             continue
-        converted = _convert(hints[name], value[name], source, fpath)
-        _check_rules(converted, f.metadata, source, fpath)
-        kwargs[name] = converted
-    obj = cls(**kwargs)
-    check = getattr(obj, "_check", None)
-    if check is not None:
-        try:
-            check()
-        except FieldError as exc:
-            raise ConfigError(f"{_where(source, _join(path, exc.field))}: {exc.message}") from None
-    return obj
+        kwargs[name] = _convert(hints[name], value[name], source, fpath)
+    try:
+        return cls(**kwargs)
+    except FieldError as exc:
+        raise ConfigError(f"{_where(source, _join(path, exc.field))}: {exc.message}") from None

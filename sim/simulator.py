@@ -17,13 +17,13 @@ from .radar import Detections, RadarConfig, detect
 from .raytrace import Kind, Occluder, Returns, Scatterers, Tracer, is_nlos
 from .scenario import ScenarioSpec
 from .scene import OBJECT_KINDS, build_scene
-from .schema import spec
+from .schema import Schema, spec
 
 __all__ = ["SimulationConfig", "PedestrianTruth", "RadarFrame", "Simulator"]
 
 
 @dataclass(frozen=True)
-class SimulationConfig:
+class SimulationConfig(Schema):
     """Fidelity knobs of the simulation besides the sensor itself.
 
     ``patch_spacing``: wall surfaces are sampled into diffuse patches this far apart (m);

@@ -50,6 +50,22 @@ def tiny_dataset(tmp_path_factory, b1, b2):
 
 
 @pytest.fixture(scope="session")
+def docstring_example():
+    """The indented code block after ``Example::`` in a module's docstring, dedented."""
+
+    def example(module) -> str:
+        lines = module.__doc__.split("Example::", 1)[1].splitlines()[1:]
+        block = []
+        for line in lines:
+            if line.strip() and not line.startswith("    "):
+                break
+            block.append(line[4:])
+        return "\n".join(block)
+
+    return example
+
+
+@pytest.fixture(scope="session")
 def tiny_train_toml() -> str:
     """A training configuration (TOML text) that trains in seconds; ``[model]`` is its last table."""
     return """

@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.camera import Semantic
+from sim.labels import Semantic
 from sim.geometry import segment_crossing
-from sim.schema import spec
+from sim.schema import Schema, spec
 
 from ..tracer import Estimates
 from ..walls import WallFit, facing_normals, fit_walls
@@ -31,7 +31,7 @@ GROUND_CLASSES = (int(Semantic.ROAD), int(Semantic.SIDEWALK))
 
 
 @dataclass(frozen=True)
-class ParkConfig:
+class ParkConfig(Schema):
     """The moving-point rule (``rule``) and the camera layout.
 
     ``walls``: the clustering and line fitting of the BEV foot points. ``max_range`` (m): farther foot points are dropped (the foot's

@@ -6,7 +6,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..data import N_CLASSES
+from sim.labels import N_CLASSES
 from ..datasets import Sequence
 
 __all__ = ["majority_class", "PointMLP", "train_point_mlp", "current_points"]

@@ -23,9 +23,11 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from sim.schema import FieldError, spec
+from sim.schema import FieldError, Schema, spec
 
-from ..data import N_CLASSES, POINT_FEATURES
+from sim.labels import N_CLASSES
+
+from ..features import POINT_FEATURES
 from ..model import Outputs
 from .pointnet2 import knn, mlp, point_features
 
@@ -33,7 +35,7 @@ __all__ = ["PointTransformerConfig", "PointTransformer", "neighbour_rows"]
 
 
 @dataclass(frozen=True)
-class PointTransformerConfig:
+class PointTransformerConfig(Schema):
     """``channels``: width C of the point features; ``blocks``: point-transformer blocks;
     ``neighbours``: k of the attention neighbourhood (the point itself included); ``share``:
     channels per attention weight; ``position_hidden``: hidden width of the position encoding
@@ -149,7 +151,6 @@ class PointTransformer(nn.Module):
 
     def __init__(self, cfg: PointTransformerConfig = PointTransformerConfig()):
         super().__init__()
-        cfg._check()
         self.cfg = cfg
         c = cfg.channels
         self.embed = mlp((len(POINT_FEATURES), c, c))

@@ -21,9 +21,11 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from sim.schema import FieldError, spec
+from sim.schema import FieldError, Schema, spec
 
-from ..data import N_CLASSES, POINT_FEATURES
+from sim.labels import N_CLASSES
+
+from ..features import POINT_FEATURES
 from ..model import Outputs
 
 __all__ = ["PointNet2Config", "PointNet2", "point_features", "padded_layout", "knn", "farthest_point_sample", "mlp"]
@@ -156,7 +158,7 @@ def mlp(widths: tuple[int, ...], final_activation: bool = True) -> nn.Sequential
 
 
 @dataclass(frozen=True)
-class PointNet2Config:
+class PointNet2Config(Schema):
     """Sizes of the two set-abstraction levels (index 0, 1) and of the decoder.
 
     ``ratios``: fraction of a level's input points kept as farthest-point-sampled centroids;
@@ -238,7 +240,6 @@ class PointNet2(nn.Module):
 
     def __init__(self, cfg: PointNet2Config = PointNet2Config()):
         super().__init__()
-        cfg._check()
         self.cfg = cfg
         c0 = len(POINT_FEATURES)
         self.sa1 = SetAbstraction(c0, cfg.sa1, cfg.ratios[0], cfg.radii[0], cfg.neighbours[0])

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.geometry import first_crossing
-from sim.schema import spec
+from sim.schema import Schema, spec
 
 from ..tracer import SOURCE_DIRECT, SOURCE_MIRRORED, Estimates, cluster_centres, merge, mirror
 
@@ -23,7 +23,7 @@ __all__ = ["ScheinerConfig", "scheiner", "moving_mask", "first_wall", "localize_
 
 
 @dataclass(frozen=True)
-class ScheinerConfig:
+class ScheinerConfig(Schema):
     """``moving_threshold``: |Doppler - static Doppler| (m/s) above which a point moves; ``eps``
     (m) and ``min_samples``: DBSCAN of the moving points; ``merge_radius`` (m) of the final set;
     ``min_range`` (m): points nearer the radar than this have no usable bearing and are dropped."""

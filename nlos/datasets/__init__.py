@@ -13,9 +13,10 @@ others ``train``.
 
 from __future__ import annotations
 
+import importlib
 import zlib
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from sim.dataset import DatasetError
 
@@ -23,7 +24,15 @@ from .base import Sequence
 
 __all__ = ["Sequence", "open_dataset", "parse_spec", "load_source_config", "KINDS"]
 
-KINDS = ("synthetic", "ghost", "radarscenes", "rosbag")
+#: Each kind's reader module and the names of its reader function and configuration class
+#: (None: the reader takes no configuration); modules are imported only when their kind is read.
+_READERS: dict[str, tuple[str, str, str | None]] = {
+    "synthetic": ("synthetic", "read_synthetic", None),
+    "ghost": ("ghost", "read_ghost", "GhostConfig"),
+    "radarscenes": ("radarscenes", "read_radarscenes", "RadarScenesConfig"),
+    "rosbag": ("rosbag", "read_rosbag", "RosbagConfig"),
+}
+KINDS = tuple(_READERS)
 
 
 def parse_spec(spec: str | Path) -> tuple[str, Path]:
@@ -38,20 +47,11 @@ def parse_spec(spec: str | Path) -> tuple[str, Path]:
     return kind, Path(rest)
 
 
-def _config_class(kind: str) -> type | None:
-    if kind == "ghost":
-        from .ghost import GhostConfig
-
-        return GhostConfig
-    if kind == "radarscenes":
-        from .radarscenes import RadarScenesConfig
-
-        return RadarScenesConfig
-    if kind == "rosbag":
-        from .rosbag import RosbagConfig
-
-        return RosbagConfig
-    return None
+def _reader(kind: str) -> tuple[Callable, type | None]:
+    """The reader function and configuration class of a kind."""
+    module_name, function, config = _READERS[kind]
+    module = importlib.import_module(f"{__name__}.{module_name}")
+    return getattr(module, function), getattr(module, config) if config else None
 
 
 def load_source_config(spec: str | Path, path: str | Path | None) -> Any:
@@ -62,32 +62,13 @@ def load_source_config(spec: str | Path, path: str | Path | None) -> Any:
     from sim.schema import from_dict, load_toml
 
     kind, _ = parse_spec(spec)
-    cls = _config_class(kind)
+    _, cls = _reader(kind)
     if cls is None:
         raise DatasetError(f"{path}: the {kind} reader takes no configuration")
     try:
         return from_dict(cls, load_toml(path), source=str(path))
     except (TypeError, ValueError) as err:
         raise DatasetError(f"{path}: {err}") from err
-
-
-def _read(kind: str, path: Path, config: Any, splits: tuple[str, ...] | None) -> list[Sequence]:
-    if kind == "ghost":
-        from .ghost import read_ghost
-
-        return read_ghost(path, config)
-    if kind == "radarscenes":
-        from .radarscenes import read_radarscenes
-
-        return read_radarscenes(path, config)
-    if kind == "rosbag":
-        from .rosbag import RosbagConfig, read_rosbag
-
-        return read_rosbag(path, config or RosbagConfig())
-    from .synthetic import read_synthetic
-
-    # the synthetic reader filters before loading, which spares the camera arrays of other splits
-    return read_synthetic(path, splits)
 
 
 def open_dataset(spec: str | Path, splits: tuple[str, ...] | None = None, config: Any = None) -> list[Sequence]:
@@ -98,7 +79,9 @@ def open_dataset(spec: str | Path, splits: tuple[str, ...] | None = None, config
     sequence is left.
     """
     kind, path = parse_spec(spec)
-    sequences = _read(kind, path, config, splits)
+    read, _ = _reader(kind)
+    # the synthetic reader filters by split before loading, which spares the camera arrays of other splits
+    sequences = read(path, splits) if kind == "synthetic" else read(path, config)
     for s in sequences:
         if s.split is None:
             # a hash of the name: a recording keeps its split when others are added or removed

@@ -30,7 +30,11 @@ class Sequence:
             the ground (m).
         images: (F, H, W, 3) uint8; semantic: (F, H, W) uint8; camera: ``dict(model, width, height,
             hfov_deg, mount)``; cam_to_radar: (4, 4) camera optical frame -> radar frame.
-        ped_position: (F, P, 2) world; ped_nlos: (F, P); reflectors: (R, 4) world.
+        ped_position: (F, P, 2) world; ped_nlos: (F, P); reflectors: (R, 4) world segments
+            ``[x0, y0, x1, y1]`` and reflector_normal: (R, 2) their unit normals, where known.
+        radar_pose: (F, 4) the true radar pose ``[x, y, z, yaw]`` in the world (m, rad), where the
+            source knows it; radar_instance: (N,) the pedestrian each point came from (-1: none),
+            where the source knows it (a simulation's provenance).
         lidar_offsets: (F + 1,) and lidar_points: (M, 3) lidar points of each frame in the radar
             frame (m), where the source has a lidar.
         extra: anything else a reader keeps (for example the provenance arrays, or
@@ -58,6 +62,9 @@ class Sequence:
     ped_position: np.ndarray | None = None
     ped_nlos: np.ndarray | None = None
     reflectors: np.ndarray | None = None
+    reflector_normal: np.ndarray | None = None
+    radar_pose: np.ndarray | None = None
+    radar_instance: np.ndarray | None = None
     lidar_offsets: np.ndarray | None = None
     lidar_points: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
@@ -73,8 +80,8 @@ class Sequence:
     def radar_trajectory(self) -> np.ndarray:
         """Radar poses (F, 3) ``[x, y, yaw]`` in the world: exact where the source knows them,
         else from the ego pose or odometry and the mount, else the origin (no ego motion known)."""
-        if "radar_pose" in self.extra:
-            return np.asarray(self.extra["radar_pose"], dtype=np.float64)[:, [0, 1, 3]]
+        if self.radar_pose is not None:
+            return np.asarray(self.radar_pose, dtype=np.float64)[:, [0, 1, 3]]
         ego = self.pose if self.pose is not None else self.odometry
         return radar_poses(ego, self.radar_mount) if ego is not None else np.zeros((self.n_frames, 3))
 
@@ -82,5 +89,5 @@ class Sequence:
         """The sequence as the realism report reads it (:func:`sim.stats.realism_report`)."""
         radar = self.extra.get("radar", {})
         return Recording(self.ego, self.labels, self.offsets, self.points[:, :2], self.radar_trajectory(),
-                         self.reflectors, self.extra.get("reflector_normal"),
+                         self.reflectors, self.reflector_normal,
                          float(radar.get("max_range", np.inf)), float(radar.get("fov_deg", 180.0)))

@@ -16,6 +16,7 @@ import h5py
 import numpy as np
 
 from sim.dataset import DatasetError
+from sim.schema import Schema
 
 from .base import Sequence
 
@@ -42,7 +43,7 @@ _KIND_TEXT = {_INT: "an integer column", _NUM: "a numeric column", _STR: "a stri
 
 
 @dataclass(frozen=True)
-class GhostConfig:
+class GhostConfig(Schema):
     """How the reader maps and checks the dataset.
 
     Label fields are our class ids (``-1`` ignore, ``0`` none, ``1``-``3`` bounces; see

@@ -19,6 +19,7 @@ import h5py
 import numpy as np
 
 from sim.dataset import DatasetError
+from sim.schema import Schema
 
 from ..labels import compensate
 from .base import Sequence
@@ -42,7 +43,7 @@ _DROP = -99  # label_map entry None: the point is left out
 
 
 @dataclass(frozen=True)
-class RadarScenesConfig:
+class RadarScenesConfig(Schema):
     """How RadarScenes scans become frames.
 
     Attributes:

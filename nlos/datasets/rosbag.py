@@ -24,6 +24,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
 from sim.dataset import DatasetError
+from sim.schema import Schema
 
 from .base import Sequence
 
@@ -44,7 +45,7 @@ _BAG_ERRORS = (AnyReaderError, Reader1Error, Reader2Error, SerdeError, sqlite3.E
 
 
 @dataclass(frozen=True)
-class RosbagConfig:
+class RosbagConfig(Schema):
     """Topics, PointCloud2 fields and synchronisation of a radar recording.
 
     Attributes:

@@ -66,9 +66,10 @@ def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None) -> l
                 ped_position=f["ped_position"],
                 ped_nlos=f["ped_nlos"],
                 reflectors=f["reflectors"],
-                extra={"radar": meta["radar"], "radar_pose": f["radar_pose"], "radar_scatterer": f["radar_scatterer"],
-                       "radar_instance": f["radar_instance"], "reflector_normal": f["reflector_normal"],
-                       "ped_velocity": f["ped_velocity"]},
+                reflector_normal=f["reflector_normal"],
+                radar_pose=f["radar_pose"],
+                radar_instance=f["radar_instance"],
+                extra={"radar": meta["radar"], "radar_scatterer": f["radar_scatterer"], "ped_velocity": f["ped_velocity"]},
             )
             if camera:
                 seq.images = f["camera_rgb"]

@@ -8,7 +8,7 @@ import torch
 
 from nlos.baselines.point_transformer import PointTransformer, PointTransformerConfig, neighbour_rows
 from nlos.baselines.pointnet2 import PointNet2, PointNet2Config, farthest_point_sample, knn, padded_layout
-from nlos.data import N_CLASSES
+from sim.labels import N_CLASSES
 from nlos.train import TrainConfig, losses
 
 MODELS = {"pointnet2": lambda: PointNet2(PointNet2Config()), "point_transformer": lambda: PointTransformer(PointTransformerConfig())}

@@ -32,7 +32,7 @@ def test_bench_writes_every_table_summary_and_figure(tiny_dataset, tmp_path):
     )
     # the fixture's generation settings, so the dataset is reused rather than regenerated
     generation = dataclasses.replace(GenerationConfig(), sampler=SamplerConfig(duration=1.0), camera=CameraConfig(width=64, height=32))
-    cfg = BenchConfig(scenarios=4, seed=3, workers=1, generation=generation, train=tiny_train, baseline_epochs=1,
+    cfg = BenchConfig(scenarios=4, held_out_layouts=(), seed=3, workers=1, generation=generation, train=tiny_train, baseline_epochs=1,
                       baseline_frame_stride=4, ablation_epochs=1, ablation_frame_stride=8, figure_frames=1)
     summary = run_bench(tmp_path / "out", cfg, data=tiny_dataset, log=lambda *a: None)
     out = tmp_path / "out"
@@ -64,7 +64,7 @@ def test_bench_writes_every_table_summary_and_figure(tiny_dataset, tmp_path):
 
 
 def test_a_run_is_reused_only_when_finished_on_the_same_config_and_data(tmp_path):
-    from nlos.bench import _finished
+    from nlos.bench.runs import finished as _finished
     from sim.schema import to_dict
 
     cfg = TrainConfig(epochs=2)
@@ -84,3 +84,36 @@ def test_a_run_is_reused_only_when_finished_on_the_same_config_and_data(tmp_path
     torch.save({"config": to_dict(cfg)}, run / "best.pt")
     (run / "data.txt").unlink()
     assert not _finished(run, cfg, "abc")
+
+
+def test_bench_config_rules_run_in_code_and_in_files(tmp_path):
+    from nlos.bench import load_bench_config
+    from sim.radar import RadarConfig
+    from sim.schema import ConfigError, FieldError
+    from sim.simulator import SimulationConfig
+
+    with pytest.raises(FieldError, match="cover the radar"):
+        # 512 bins of 7 cm reach 35.8 m: beyond the default grid
+        BenchConfig(generation=dataclasses.replace(GenerationConfig(), simulation=SimulationConfig(radar=RadarConfig(range_bins=512))))
+    with pytest.raises(FieldError, match="scenarios"):
+        BenchConfig(scenarios=5)
+    assert BenchConfig(scenarios=5, held_out_layouts=()).scenarios == 5
+    path = tmp_path / "bench.toml"
+    path.write_text("scenarios = 8\ngate = 1.5\n[train]\nepochs = 2\n")
+    cfg = load_bench_config(path)
+    assert (cfg.scenarios, cfg.gate, cfg.train.epochs, cfg.train.model) == (8, 1.5, 2, BenchConfig().train.model)
+    assert load_bench_config(path, full=True).train.model == TrainConfig().model
+    path.write_text("gate = -1\n")
+    with pytest.raises(ConfigError, match=f"{path}: field 'gate'"):
+        load_bench_config(path)
+
+
+def test_interval_cells_are_one_markdown_cell_and_three_csv_columns(tmp_path):
+    from nlos.bench.report import Interval, write_table
+
+    md = write_table(tmp_path, "t", "T", ["name", "error"], [["a", Interval(0.5, 0.25, 0.75)], ["b", 1.0]], "note")
+    assert "| a | 0.500 [0.250, 0.750] |" in md and "| b | 1.000 |" in md
+    rows = list(csv.reader(open(tmp_path / "t.csv")))
+    assert rows == [["name", "error", "error ci95 low", "error ci95 high"], ["a", "0.5", "0.25", "0.75"], ["b", "1.0", "", ""]]
+    table = json.loads((tmp_path / "t.json").read_text())
+    assert table["rows"] == [["a", 0.5, 0.25, 0.75], ["b", 1.0, None, None]]

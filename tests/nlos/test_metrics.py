@@ -101,3 +101,48 @@ def test_early_detection_by_hand():
     r = early.result()
     assert r["early_detection_s"] == pytest.approx((0.8 - 0.5) / 2)
     assert (r["pedestrians"], r["stepping_out"]) == (2, 3)
+
+
+def test_ratio_interval_against_an_enumerated_bootstrap():
+    from itertools import product
+
+    from nlos.metrics import ratio_interval
+
+    # two clusters: (sum 1, 1 item) and (sum 3, 1 item); the resampled ratio is 1, 2 or 3 with
+    # probabilities 1/4, 1/2, 1/4, so the 95 % percentile interval is [1, 3]
+    lo, hi = ratio_interval([1.0, 3.0], [1.0, 1.0])
+    assert (lo, hi) == (1.0, 3.0)
+    # three equal-size clusters 0, 0, 1: the exact resampling distribution of the mean
+    means = np.array([np.mean(c) for c in product([0.0, 0.0, 1.0], repeat=3)])
+    lo, hi = ratio_interval([0.0, 0.0, 1.0], [1.0, 1.0, 1.0], resamples=20000)
+    exact = np.quantile(means, [0.025, 0.975], method="inverted_cdf")  # (0, 1): P(mean = 1) = 1/27 > 2.5 %
+    assert (lo, hi) == tuple(exact)
+    # clusters weigh by their size: a ratio of sums, not a mean of ratios
+    lo, hi = ratio_interval([10.0, 10.0], [10.0, 10.0])
+    assert lo == hi == 1.0
+
+
+def test_ratio_interval_needs_two_clusters():
+    from nlos.metrics import ratio_interval
+
+    assert all(np.isnan(ratio_interval([2.0], [1.0])))
+    assert all(np.isnan(ratio_interval([], [])))
+
+
+def test_localization_score_counts_pedestrians_and_resamples_them_whole():
+    from nlos.metrics import LocalizationScore
+
+    score = LocalizationScore(gate=2.0)
+    # pedestrian "a" is found in both of its frames (0.2 m, 0.4 m off), "b" in none of its two
+    for group in ("s1", "s2"):
+        off = 0.2 if group == "s1" else 0.4
+        score.add(np.array([[1.0 + off, 0.0]]), np.array([[1.0, 0.0], [9.0, 9.0]]), nlos=np.array([True, True]),
+                  evaluable=np.array([True, True]), ids=["a", "b"], group=group)
+    r = score.result()
+    assert r["nlos_pedestrian_frames"] == 4 and r["nlos_pedestrians"] == 2 and r["los_pedestrians"] == 0
+    assert r["nlos_recall"] == 0.5 and r["groups"] == 2
+    # resampling pedestrians whole: the recall is 0, 1/2 or 1 (never 1/4 or 3/4 as frames would give)
+    assert r["ci95"]["nlos_recall"] == (0.0, 1.0)
+    # only "a" was ever hit: one cluster, no error interval
+    assert all(np.isnan(r["ci95"]["nlos_error_m"]))
+    assert r["ci95"]["false_positives_per_frame"] == (0.0, 0.0)

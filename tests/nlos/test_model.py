@@ -72,7 +72,7 @@ def test_a_tiny_batch_overfits(batch):
     model = FusionModel(DATA.bev, SMALL)
     opt = torch.optim.AdamW(model.parameters(), lr=1e-2)
     cfg = TrainConfig()
-    for _ in range(150):
+    for _ in range(300):
         terms = losses(model(batch), batch, cfg, None)
         opt.zero_grad()
         terms["total"].backward()

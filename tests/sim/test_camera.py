@@ -16,18 +16,17 @@ import pytest
 
 from sim.actors import Pedestrian, PedestrianSpec, body_mesh
 from sim.camera import (
-    SEMANTIC_CLASSES,
     Appearance,
     Camera,
     CameraConfig,
     Lighting,
-    Semantic,
     extrinsics,
     intrinsics,
     pixel_rays,
     project,
     unproject,
 )
+from sim.labels import SEMANTIC_CLASSES, Semantic
 from sim.scene import SceneSpec, WallSpec, build_scene
 from sim.schema import ConfigError, from_dict
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from sim.actors import Pedestrian, PedestrianSpec, body_mesh
-from sim.camera import Semantic
+from sim.labels import Semantic
 from sim.lidar import Lidar, LidarConfig
 from sim.scene import SceneSpec, WallSpec, build_scene
 from sim.schema import ConfigError, from_dict

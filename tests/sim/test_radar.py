@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from sim.radar import KIND_NOISE, ClutterConfig, RadarConfig, detect, window_power
-from sim.raytrace import Kind, Label, Returns
+from sim.labels import Label
+from sim.raytrace import Kind, Returns
 
 
 def quiet(**kw) -> RadarConfig:

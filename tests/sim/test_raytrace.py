@@ -16,7 +16,8 @@ import sys
 import numpy as np
 import pytest
 
-from sim.raytrace import Kind, Label, Occluder, Scatterers, Tracer, is_nlos, label_from_chain
+from sim.labels import Label
+from sim.raytrace import Kind, Occluder, Scatterers, Tracer, is_nlos, label_from_chain
 from sim.scene import SceneSpec, WallSpec, build_scene, load_scene
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))

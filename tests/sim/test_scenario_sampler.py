@@ -85,6 +85,41 @@ def test_split_of_one_is_the_largest_group():
     assert split_plan(1) == [PlannedScenario(0, "dynamic", "train")]
 
 
+@pytest.mark.parametrize("n", [6, 16, 40, None])
+def test_held_out_layouts_are_each_held_out_in_every_held_out_group(n):
+    plan = split_plan(n, ("B1", "B2"))
+    assert len(plan) == (124 if n is None else n) and [p.index for p in plan] == list(range(len(plan)))
+    for ego, split in (("static", "val"), ("dynamic", "eval")):
+        layouts = Counter(p.layout for p in plan if (p.ego, p.split) == (ego, split))
+        assert layouts["B1"] >= 1 and layouts["B2"] >= 1 and None not in layouts
+        # otherwise in the proportions of supp. Table 2 (B1 95 : B2 25)
+        held = sum(layouts.values())
+        assert abs(layouts["B2"] - max(1.0, 25 / 120 * held)) < 1
+    assert all(p.layout is None for p in plan if p.split == "train")
+    # the ego conditions keep their sizes: scenarios move within a condition only
+    assert Counter(p.ego for p in plan) == Counter(p.ego for p in split_plan(n))
+
+
+def test_sixteen_scenarios_hold_out_both_layouts_twice():
+    held = [(p.ego, p.split, p.layout) for p in split_plan(16, ("B1", "B2")) if p.split != "train"]
+    assert held == [("static", "val", "B1"), ("static", "val", "B2"), ("dynamic", "eval", "B1"), ("dynamic", "eval", "B2")]
+
+
+def test_too_few_scenarios_to_hold_out_every_layout_is_an_error():
+    with pytest.raises(ValueError, match="cannot hold out"):
+        split_plan(5, ("B1", "B2"))
+
+
+def test_a_planned_layout_is_the_sampled_one(b1, b2):
+    scenes = {"B1": b1.spec, "B2": b2.spec}
+    for layout in ("B1", "B2"):
+        for i in range(20):
+            s = sample_scenario(scenes, "dynamic", SamplerConfig(), np.random.default_rng([7, i]), layout=layout)
+            assert _row(s)[0] == layout
+    with pytest.raises(ValueError, match="layout"):
+        sample_scenario({"B1": b1.spec}, "static", SamplerConfig(), np.random.default_rng(0), layout="B2")
+
+
 def test_empty_split_is_an_error():
     with pytest.raises(ValueError):
         split_plan(0)

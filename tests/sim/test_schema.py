@@ -11,13 +11,13 @@ from dataclasses import dataclass
 
 import pytest
 
-from sim.schema import ConfigError, FieldError, from_dict, load_toml, spec, to_dict
+from sim.schema import ConfigError, FieldError, Schema, from_dict, load_toml, spec, to_dict
 
 SRC = "cfg/test_scene.toml"
 
 
 @dataclass(frozen=True)
-class Wall:
+class Wall(Schema):
     offset: float = spec(0.0, min=-2.0, max=20.0)
     count: int = spec(1, min=0, max=10)
     height: float | None = spec(None, gt=0.0, max=50.0)
@@ -30,7 +30,7 @@ class Wall:
 
 
 @dataclass(frozen=True)
-class Layout:
+class Layout(Schema):
     far_side: str = spec("wall", choices=("wall", "open"))
     width: float = spec(5.5, gt=0.0, lt=30.0)
     enabled: bool = True
@@ -38,7 +38,7 @@ class Layout:
 
 
 @dataclass(frozen=True)
-class Obj:
+class Obj(Schema):
     name: str
     size: tuple[float, float, float] = spec((1.0, 1.0, 1.0), gt=0.0)
     samples: tuple[float, ...] = spec((0.0, 0.0, 0.0), length=3)
@@ -46,7 +46,7 @@ class Obj:
 
 
 @dataclass(frozen=True)
-class Root:
+class Root(Schema):
     name: str
     layout: Layout | None = None
     objects: tuple[Obj, ...] = ()
@@ -289,6 +289,48 @@ def test_min_length_rule():
 def test_check_hook_field_error_becomes_config_error_with_path():
     msg = error_of({"name": "n", "layout": {"walls": {"frontal": {"gaps": [[1.0, 2.0], [5.0, 5.0]]}}}})
     assert_names(msg, "layout.walls.frontal.gaps[1]", "from < to", "[5.0, 5.0]")
+
+
+# --- construction in code -------------------------------------------------------------------------
+
+
+def test_rules_run_when_built_in_code():
+    with pytest.raises(FieldError) as info:
+        Wall(offset=25.0)
+    assert str(info.value) == "Wall: field 'offset': expected a value <= 20.0, got 25.0 (allowed range [-2.0, 20.0])"
+
+
+def test_rules_reach_nested_tuples_in_code():
+    with pytest.raises(FieldError) as info:
+        Obj(name="a", size=(1.0, -1.0, 1.0))
+    assert info.value.field == "size[1]" and "> 0.0" in str(info.value)
+
+
+def test_check_hook_runs_in_code_and_on_replace():
+    ok = Wall(gaps=((1.0, 2.0),))
+    with pytest.raises(FieldError) as info:
+        dataclasses.replace(ok, gaps=((3.0, 2.0),))
+    assert "Wall: field 'gaps[0]'" in str(info.value)
+
+
+def test_nan_breaks_a_bounded_rule():
+    with pytest.raises(FieldError) as info:
+        Wall(offset=float("nan"))
+    assert "got nan" in str(info.value)
+
+
+def test_choices_checked_in_code():
+    with pytest.raises(FieldError):
+        Layout(far_side="closed")
+
+
+def test_from_dict_refuses_a_dataclass_that_skips_the_rules():
+    @dataclass(frozen=True)
+    class Plain:
+        x: float = spec(1.0, min=0.0)
+
+    with pytest.raises(TypeError):
+        from_dict(Plain, {"x": -1.0}, source=SRC)
 
 
 def test_config_error_is_value_error():

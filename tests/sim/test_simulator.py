@@ -11,7 +11,8 @@ import pytest
 from sim.actors import EgoSpec, PedestrianSpec
 from sim.geometry import mirror
 from sim.plot import radar_to_world
-from sim.raytrace import Label, is_nlos
+from sim.labels import Label
+from sim.raytrace import is_nlos
 from sim.scenario import ScenarioSpec, demo_scenario
 from sim.simulator import SimulationConfig, Simulator
 

@@ -35,7 +35,7 @@ def test_lidar_wall_hits_lie_on_the_reflectors_in_the_radar_frame(lidar_dataset)
         semantic, scans = f["lidar_semantic"], f["lidar_frame"]
     counts = np.diff(seq.lidar_offsets)
     assert counts[scans].sum() == len(seq.lidar_points) and np.all(counts[1::2] == 0) and np.all(counts[scans] > 0)
-    pose = seq.extra["radar_pose"]
+    pose = seq.radar_pose
     wall = semantic == 3
     for j, k in enumerate(scans):
         rows = slice(seq.lidar_offsets[k], seq.lidar_offsets[k + 1])

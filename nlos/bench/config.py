@@ -1,0 +1,85 @@
+"""What one benchmark run does: :class:`BenchConfig`, the quick and full presets, TOML loading."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+from sim.generate import GenerationConfig
+from sim.scenario import split_plan
+from sim.schema import FieldError, Schema, load_over, spec
+
+from ..baselines.park import ParkConfig
+from ..baselines.scheiner import ScheinerConfig
+from ..tracer import TracerConfig
+from ..train import QUICK, TrainConfig
+
+__all__ = ["BenchConfig", "QUICK_BENCH", "FULL_BENCH", "load_bench_config"]
+
+
+@dataclass(frozen=True)
+class BenchConfig(Schema):
+    """One benchmark run.
+
+    ``scenarios``: how many to generate (None: the paper's 124); ``held_out_layouts``: layouts
+    every held-out group scores at least once (empty: the layouts fall as the sampler draws
+    them); the learned baselines and the ablations train with their own epochs and frame strides,
+    the ablations with ``ablation_model`` (default: the main configuration) as the paper's
+    simplified setup; ``gate``: matching distance (m) of the localization; ``min_points``: a
+    pedestrian is scored in a frame when the radar returned at least this many points from it
+    (fewer cannot form a cluster for any method), and counts as directly observed (early
+    detection) from the first frame with this many 1st-bounce points; ``figure_frames``: Fig. 4
+    pictures per ego condition.
+    """
+
+    scenarios: int | None = spec(16, min=1, max=100_000)
+    seed: int = spec(0, min=0)
+    workers: int = spec(2, min=1, max=256)
+    held_out_layouts: tuple[str, ...] = ("B1", "B2")
+    generation: GenerationConfig = spec(factory=GenerationConfig)
+    train: TrainConfig = spec(factory=lambda: QUICK)
+    baseline_epochs: int = spec(3, min=1, max=10_000)
+    baseline_frame_stride: int = spec(2, min=1, max=1000)
+    ablation_epochs: int = spec(2, min=1, max=10_000)
+    ablation_frame_stride: int = spec(4, min=1, max=1000)
+    ablation_model: TrainConfig | None = None
+    tracer: TracerConfig = spec(factory=TracerConfig)
+    scheiner: ScheinerConfig = spec(factory=ScheinerConfig)
+    park: ParkConfig = spec(factory=ParkConfig)
+    gate: float = spec(2.0, gt=0.0, max=100.0)
+    min_points: int = spec(3, min=1, max=1000)
+    figure_frames: int = spec(2, min=0, max=100)
+
+    def _check(self) -> None:
+        radar = self.generation.simulation.radar
+        for name, cfg in (("train", self.train), ("ablation_model", self.ablation_model)):
+            if cfg is not None and not cfg.data.bev.covers(radar.max_range, radar.fov_deg):
+                bev = cfg.data.bev
+                raise FieldError(f"{name}.data.bev", f"the grid x [{bev.x_min}, {bev.x_max}] m, y [{bev.y_min}, {bev.y_max}] m must "
+                                 f"cover the radar's field of view ({radar.max_range:.2f} m, +/-{radar.fov_deg} deg)")
+        if len(set(self.held_out_layouts)) != len(self.held_out_layouts) or not set(self.held_out_layouts) <= {"B1", "B2"}:
+            raise FieldError("held_out_layouts", f"expected distinct layouts among 'B1', 'B2', got {list(self.held_out_layouts)}")
+        try:
+            split_plan(self.scenarios, self.held_out_layouts)
+        except ValueError as exc:
+            raise FieldError("scenarios", f"{exc} (more scenarios, or held_out_layouts = [])") from None
+
+
+QUICK_BENCH = BenchConfig()
+FULL_BENCH = BenchConfig(
+    scenarios=None,
+    # the paper-sized run keeps the split its published figures were made with
+    held_out_layouts=(),
+    train=dataclasses.replace(TrainConfig(), epochs=4, train_frame_stride=4, eval_frame_stride=2),
+    baseline_epochs=3,
+    baseline_frame_stride=4,
+    ablation_epochs=2,
+    ablation_frame_stride=8,
+    ablation_model=QUICK,
+)
+
+
+def load_bench_config(path: str | Path | None, full: bool = False) -> BenchConfig:
+    """:data:`QUICK_BENCH` (or :data:`FULL_BENCH`), overridden by a TOML file's fields."""
+    return load_over(BenchConfig, FULL_BENCH if full else QUICK_BENCH, path)

@@ -1,0 +1,170 @@
+"""Every localizer on every held-out frame: the physics-guided tracer on the model's outputs, its
+fixed-geometry variant (true walls) and the geometric baselines (Scheiner et al., Park et al.)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import torch
+
+from sim.geometry import to_local
+from sim.scenario import EGO_KINDS
+
+from ..baselines.park import park
+from ..baselines.scheiner import scheiner
+from ..data import FrameDataset, camera_rays, collate
+from ..datasets import Sequence
+from ..labels import radar_poses, radar_velocity
+from ..metrics import EarlyDetection, LocalizationScore, ratio_interval, reflector_errors
+from ..tracer import SOURCE_MIRRORED, Estimates, trace, trace_with_walls
+from ..train import TrainConfig
+from .config import BenchConfig
+
+__all__ = ["METHODS", "LAYOUTS", "FigureFrame", "Localization", "localize"]
+
+#: Localizers scored on every held-out frame.
+METHODS = ("proposed", "fixed_geometry", "scheiner", "park")
+#: Layouts of the reflector table (paper Table 3).
+LAYOUTS = ("B1", "B2")
+
+
+@dataclass
+class FigureFrame:
+    """What a Fig. 4-style picture needs of one localized frame (radar frame, m)."""
+
+    seq: int
+    k: int
+    xy: np.ndarray
+    pred: np.ndarray
+    surface: np.ndarray
+    estimates: Estimates
+    truth: np.ndarray
+    nlos: np.ndarray
+
+
+@dataclass
+class _Reflectors:
+    """RPE (m) and RAE (deg) of the tracer's chosen reflectors, with each one's scenario."""
+
+    rpe: list = field(default_factory=list)
+    rae: list = field(default_factory=list)
+    scenario: list = field(default_factory=list)
+
+    def result(self) -> dict:
+        keys = {k: i for i, k in enumerate(dict.fromkeys(self.scenario))}
+        ids = np.array([keys[k] for k in self.scenario], dtype=np.int64)
+        count = np.bincount(ids, minlength=len(keys))
+
+        def mean(v):
+            return float(np.mean(v)) if v else float("nan")
+
+        return {"rpe_m": mean(self.rpe), "rae_deg": mean(self.rae), "reflectors": len(self.rpe), "scenarios": len(keys),
+                "ci95": {"rpe_m": ratio_interval(np.bincount(ids, self.rpe, minlength=len(keys)), count),
+                         "rae_deg": ratio_interval(np.bincount(ids, self.rae, minlength=len(keys)), count)}}
+
+
+@dataclass
+class Localization:
+    """Scores per method and ego condition (:meth:`LocalizationScore.result`), reflector errors
+    per ego condition and layout, early detection, mean runtimes (ms) and figure frames."""
+
+    scores: dict
+    reflectors: dict
+    early: dict
+    runtime_ms: dict
+    frames: list[FigureFrame]
+
+
+def _supported(instance: np.ndarray, mask: np.ndarray, n: int, min_points: int) -> np.ndarray:
+    """(n,) whether each pedestrian has at least ``min_points`` of the masked points."""
+    return np.bincount(instance[mask & (instance >= 0)], minlength=n)[:n] >= min_points
+
+
+def _walls_in_radar(seq: Sequence, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Reflector segments (r, 4) and normals (r, 2) in the radar frame of ``pose`` ``[x, y, z, yaw]``."""
+    walls = to_local(seq.reflectors.reshape(-1, 2), pose[:2], pose[3]).reshape(-1, 4)
+    return walls, to_local(seq.reflector_normal, np.zeros(2), pose[3])
+
+
+def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence], bench: BenchConfig,
+             progress: Callable) -> Localization:
+    """Run every localizer on every frame of ``sequences`` (simulated: true poses and walls known)."""
+    dataset = FrameDataset(sequences, cfg.data, use_camera=cfg.uses_camera)
+    scores = {m: {e: LocalizationScore(bench.gate) for e in EGO_KINDS} for m in METHODS}
+    reflect = {e: {lay: _Reflectors() for lay in LAYOUTS} for e in EGO_KINDS}
+    early = EarlyDetection()
+    learn_s, trace_s = [], []
+    kept: list[FigureFrame] = []
+    fallback: list[FigureFrame] = []
+    model.eval()
+    rays_cache = {}
+    for i in progress(range(len(dataset)), total=len(dataset), desc="localization"):
+        si, k = dataset.index[i]
+        seq = sequences[si]
+        batch = collate([dataset[i]])
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            out = model(batch)
+        learn_s.append(time.perf_counter() - t0)
+        sl = seq.frame(k)
+        xy, doppler = seq.points[sl, :2].astype(np.float64), seq.points[sl, 2].astype(np.float64)
+        pred = out.point_logits.argmax(1).numpy()
+        surface = torch.sigmoid(out.surface_logits[0]).numpy()
+        t0 = time.perf_counter()
+        est = trace(xy, pred, surface, cfg.data.bev, bench.tracer)
+        trace_s.append(time.perf_counter() - t0)
+
+        pose = seq.radar_pose[k]
+        walls, normals = _walls_in_radar(seq, pose)
+        odo_poses = radar_poses(seq.odometry, seq.radar_mount)
+        v = radar_velocity(odo_poses, k, seq.time)
+        if si not in rays_cache:
+            rays_cache[si] = camera_rays(seq, 4) if seq.images is not None else None
+        results = {
+            "proposed": est,
+            "fixed_geometry": trace_with_walls(xy, pred, walls, normals, bench.tracer),
+            "scheiner": scheiner(xy, doppler, v, walls, normals, bench.scheiner),
+        }
+        if rays_cache[si] is not None:
+            results["park"] = park(xy, doppler, v, seq.semantic[k], rays_cache[si], seq.cam_to_radar[:3, 3],
+                                   -seq.radar_height, bench.park)
+        truth = to_local(seq.ped_position[k].astype(np.float64), pose[:2], pose[3])
+        nlos = seq.ped_nlos[k]
+        inst = seq.radar_instance[sl]
+        lab = seq.labels[sl]
+        # a pedestrian counts where the radar returned at least min_points from it this frame
+        observed = _supported(inst, (lab >= 1) & (lab <= 3), len(truth), bench.min_points)
+        # directly observed: as many 1st-bounce points as any localizer needs for a cluster (a
+        # single limb return past a wall end is not yet an observation a LOS detector could use)
+        direct = _supported(inst, lab == 1, len(truth), bench.min_points)
+        ids = [(seq.name, p) for p in range(len(truth))]
+        located = set()
+        for name, e in results.items():
+            matched = scores[name][seq.ego].add(e.position, truth, nlos, observed, ids=ids, group=seq.name)
+            if name == "proposed":
+                located = set(matched)
+        for p in range(len(truth)):
+            early.add(ids[p], float(seq.time[k]), bool(observed[p]), bool(nlos[p]), bool(direct[p]), p in located)
+        mir = est.source == SOURCE_MIRRORED
+        rpe, rae = reflector_errors(est.reflector_point[mir], est.reflector_normal[mir], est.cluster[mir], walls)
+        if seq.layout in LAYOUTS:
+            r = reflect[seq.ego][seq.layout]
+            ok = np.isfinite(rpe) & np.isfinite(rae)
+            r.rpe.extend(rpe[ok].tolist())
+            r.rae.extend(rae[ok].tolist())
+            r.scenario.extend([seq.name] * int(ok.sum()))
+        # figure candidates: hidden pedestrians found through a mirror first, else any estimate
+        interesting = np.any(mir) and np.any(nlos & observed)
+        spare = len(est) and sum(sequences[f.seq].ego == seq.ego for f in fallback) < bench.figure_frames
+        if interesting or spare:
+            (kept if interesting else fallback).append(FigureFrame(si, k, xy, pred, surface, est, truth, nlos))
+    return Localization(
+        scores={m: {e: s.result() for e, s in per.items()} for m, per in scores.items()},
+        reflectors={e: {lay: r.result() for lay, r in d.items()} for e, d in reflect.items()},
+        early=early.result(),
+        runtime_ms={"learning": 1e3 * float(np.mean(learn_s)), "tracing": 1e3 * float(np.mean(trace_s))},
+        frames=kept + fallback,
+    )

@@ -1,0 +1,141 @@
+"""``run_bench``: the stages of the benchmark in order, with an overall progress line.
+
+generate the data (when missing) -> train the fusion model, the learned baselines and the
+ablations (or reuse finished runs) -> localize every held-out frame -> figures, tables, summary.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Callable
+
+from sim.generate import generate
+from sim.scenario import EGO_KINDS, split_plan
+from sim.scene import scenes_by_layout
+from sim.stats import realism_report
+
+from ..datasets import open_dataset
+from ..train import HELD_OUT, TrainConfig, ablation_configs
+from .config import BenchConfig
+from .figures import draw_frame
+from .localize import localize
+from .report import summary, write_tables
+from .runs import Fitted, Runs, data_fingerprint
+
+__all__ = ["run_bench", "training_runs", "estimate_minutes"]
+
+#: Rough costs on a 2-core CPU with one torch thread, from the quick and full runs' stage times:
+#: seconds per generated frame, and per training frame and epoch by architecture and model size
+#: (the quick configuration's, or the paper-sized default).
+_GENERATE_S = 0.06
+_TRAIN_S = {("fusion", "quick"): 0.09, ("fusion", "default"): 0.5, ("pointnet2", "quick"): 0.05,
+            ("pointnet2", "default"): 0.05, ("point_transformer", "quick"): 0.05, ("point_transformer", "default"): 0.05}
+_LOCALIZE_S = 0.06
+
+
+def training_runs(cfg: BenchConfig) -> dict[str, TrainConfig]:
+    """Every run the benchmark trains, by name: the fusion model, the learned baselines of paper
+    Table 2 and the ablations of supp. Tables 4 and 6."""
+    runs = {"proposed": cfg.train}
+    for arch in ("pointnet2", "point_transformer"):
+        runs[arch] = dataclasses.replace(cfg.train, architecture=arch, epochs=cfg.baseline_epochs,
+                                         train_frame_stride=cfg.baseline_frame_stride, eval_frame_stride=2)
+    base = dataclasses.replace(cfg.ablation_model or cfg.train, epochs=cfg.ablation_epochs,
+                               train_frame_stride=cfg.ablation_frame_stride, eval_frame_stride=4)
+    runs |= {f"ablation_{name}": acfg for name, acfg in ablation_configs(base, ("table4", "table6")).items()}
+    return runs
+
+
+def estimate_minutes(cfg: BenchConfig, frames: int, held_out_frames: int, to_generate: int) -> float:
+    """A rough duration of the whole run (minutes) from the work it holds (see the costs above)."""
+    from ..train import QUICK
+
+    seconds = to_generate * _GENERATE_S + held_out_frames * _LOCALIZE_S
+    train_frames = frames - held_out_frames
+    for tcfg in training_runs(cfg).values():
+        size = "quick" if tcfg.model == QUICK.model and tcfg.data.bev == QUICK.data.bev else "default"
+        per_epoch = train_frames / tcfg.train_frame_stride + held_out_frames / tcfg.eval_frame_stride
+        seconds += tcfg.epochs * per_epoch * _TRAIN_S[(tcfg.architecture, size)]
+    return seconds / 60
+
+
+def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None, progress: Callable | None = None, log=print,
+              reuse: bool = False) -> dict:
+    """The whole evaluation; returns the summary (also written to ``out/summary.json``).
+
+    ``data``: an existing dataset directory (default ``out/data``, generated when missing).
+    ``progress``: wraps iterables (``progress(it, total=, desc=)``, e.g. ``tqdm``); the outermost
+    one goes over the stages. ``reuse``: runs under ``out/runs`` that finished with the same
+    configuration on the same data (manifest) are loaded instead of trained again (an
+    interrupted bench resumes; changed scoring re-runs in minutes).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    wrap = progress or (lambda it, total, desc: it)
+    t_start = time.perf_counter()
+    data = Path(data) if data is not None else out / "data"
+    scenes = scenes_by_layout()
+    plan = split_plan(cfg.scenarios, cfg.held_out_layouts)
+    frames_per = round(cfg.generation.sampler.duration * cfg.generation.simulation.radar.frame_rate_hz)
+    held_frames = frames_per * sum(p.split in HELD_OUT for p in plan)
+    existing = len(json.loads((data / "manifest.json").read_text()).get("scenarios", [])) if (data / "manifest.json").exists() else 0
+    runs = training_runs(cfg)
+    minutes = estimate_minutes(cfg, frames_per * len(plan), held_frames, frames_per * max(0, len(plan) - existing))
+    log(f"nlos bench: {len(plan)} scenarios ({sum(p.split in HELD_OUT for p in plan)} held out) -> {len(runs)} trainings "
+        f"(the fusion model, 2 learned baselines, {len(runs) - 3} ablations) -> localization with the tracer and 3 other "
+        f"localizers -> tables; roughly {minutes:.0f} min on 2 cores with one torch thread{' (less with --reuse)' if reuse else ''}. "
+        f"Data: {data}; runs: {out / 'runs'}; results: {out}")
+
+    stages: dict[str, float] = {}
+    state: dict = {}
+
+    def timed(name: str, fn: Callable) -> Callable[[], None]:
+        def step() -> None:
+            t0 = time.perf_counter()
+            fn()
+            stages[name] = time.perf_counter() - t0
+        return step
+
+    def make_data() -> None:
+        gen = generate(data, scenes, plan, cfg.generation, cfg.seed, workers=cfg.workers,
+                       progress=lambda it, total: wrap(it, total=total, desc="generate"))
+        log(f"data: {data} ({gen.scenarios} scenarios, {gen.generated} generated, {gen.frames} frames)")
+        state["sequences"] = sequences = open_dataset(data)
+        state["held"] = [s for s in sequences if s.split in HELD_OUT]
+        state["runs"] = Runs(out / "runs", sequences, data_fingerprint(data), reuse, wrap, log)
+
+    fitted: dict[str, Fitted] = {}
+
+    def fit(name: str, tcfg: TrainConfig) -> Callable[[], None]:
+        def step() -> None:
+            fitted[name] = state["runs"].fit(name, tcfg)
+            stages[f"train_{name}_s"] = fitted[name].seconds
+        return step
+
+    def run_localization() -> None:
+        state["loc"] = localize(fitted["proposed"].model, fitted["proposed"].config, state["held"], cfg, wrap)
+
+    steps = [("generate", timed("generate_s", make_data)), *((name, fit(name, tcfg)) for name, tcfg in runs.items()),
+             ("localize", timed("localize_s", run_localization))]
+    for _, step in wrap(steps, total=len(steps), desc="bench (stages)"):
+        step()
+
+    held, loc, proposed = state["held"], state["loc"], fitted["proposed"]
+    figures = []
+    for ego in EGO_KINDS:
+        for f in [f for f in loc.frames if held[f.seq].ego == ego][: cfg.figure_frames]:
+            path = out / f"fig4_{ego}_{held[f.seq].name.removesuffix('.npz')}_frame{f.k:03d}.png"
+            draw_frame(path, f, proposed.config.data.bev, f"ego-{ego}, {held[f.seq].layout}, {held[f.seq].name} frame {f.k}")
+            figures.append(path.name)
+    points = {name: fitted[name].held_out for name in ("proposed", "pointnet2", "point_transformer")}
+    ablations = {name.removeprefix("ablation_"): f.held_out for name, f in fitted.items() if name.startswith("ablation_")}
+    quality = realism_report(seq.recording() for seq in state["sequences"])
+    write_tables(out, cfg, points, loc, ablations, quality)
+    stages["total_s"] = time.perf_counter() - t_start
+    result = summary(cfg, data, points, {"params": proposed.params, "macs_per_frame": proposed.macs_per_frame},
+                     loc, ablations, quality, figures, stages)
+    (out / "summary.json").write_text(json.dumps(result, indent=1) + "\n")
+    return result
