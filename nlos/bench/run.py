@@ -27,13 +27,15 @@ from .runs import Fitted, Runs, data_fingerprint
 
 __all__ = ["run_bench", "training_runs", "estimate_minutes"]
 
-#: Rough costs on a 2-core CPU with one torch thread, from the quick and full runs' stage times:
-#: seconds per generated frame, and per training frame and epoch by architecture and model size
-#: (the quick configuration's, or the paper-sized default).
-_GENERATE_S = 0.06
-_TRAIN_S = {("fusion", "quick"): 0.09, ("fusion", "default"): 0.5, ("pointnet2", "quick"): 0.05,
-            ("pointnet2", "default"): 0.05, ("point_transformer", "quick"): 0.05, ("point_transformer", "default"): 0.05}
-_LOCALIZE_S = 0.06
+#: Rough costs on a quiet 2-core CPU, from the stage times of a full run: seconds per generated
+#: frame (two workers), per training run, per frame and epoch (training frames and the held-out
+#: frames scored after each epoch) by architecture and model size (the quick configuration's or
+#: the paper-sized default), and per localized frame. Other work on the cores multiplies them.
+_GENERATE_S = 0.036
+_RUN_S = 10.0
+_TRAIN_S = {("fusion", "quick"): 0.025, ("fusion", "default"): 0.2, ("pointnet2", "quick"): 0.035,
+            ("pointnet2", "default"): 0.035, ("point_transformer", "quick"): 0.035, ("point_transformer", "default"): 0.035}
+_LOCALIZE_S = 0.1
 
 
 def training_runs(cfg: BenchConfig) -> dict[str, TrainConfig]:
@@ -55,10 +57,13 @@ def estimate_minutes(cfg: BenchConfig, frames: int, held_out_frames: int, to_gen
 
     seconds = to_generate * _GENERATE_S + held_out_frames * _LOCALIZE_S
     train_frames = frames - held_out_frames
+    def sizes(t: TrainConfig) -> tuple:
+        return t.model.channels, t.model.image_channels, t.model.attention_layers, t.data.bev.resolution
+
     for tcfg in training_runs(cfg).values():
-        size = "quick" if tcfg.model == QUICK.model and tcfg.data.bev == QUICK.data.bev else "default"
+        size = "quick" if sizes(tcfg) == sizes(QUICK) else "default"
         per_epoch = train_frames / tcfg.train_frame_stride + held_out_frames / tcfg.eval_frame_stride
-        seconds += tcfg.epochs * per_epoch * _TRAIN_S[(tcfg.architecture, size)]
+        seconds += _RUN_S + tcfg.epochs * per_epoch * _TRAIN_S[(tcfg.architecture, size)]
     return seconds / 60
 
 
@@ -86,7 +91,7 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
     minutes = estimate_minutes(cfg, frames_per * len(plan), held_frames, frames_per * max(0, len(plan) - existing))
     log(f"nlos bench: {len(plan)} scenarios ({sum(p.split in HELD_OUT for p in plan)} held out) -> {len(runs)} trainings "
         f"(the fusion model, 2 learned baselines, {len(runs) - 3} ablations) -> localization with the tracer and 3 other "
-        f"localizers -> tables; roughly {minutes:.0f} min on 2 cores with one torch thread{' (less with --reuse)' if reuse else ''}. "
+        f"localizers -> tables; roughly {minutes:.0f} min on a quiet 2-core machine{' (less with --reuse)' if reuse else ''}. "
         f"Data: {data}; runs: {out / 'runs'}; results: {out}")
 
     stages: dict[str, float] = {}
