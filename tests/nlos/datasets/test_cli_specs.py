@@ -91,7 +91,7 @@ def test_reader_configuration_from_a_file_reaches_the_reader(specs, tmp_path, ca
     seq = open_dataset(specs["rosbag"], config=cfg)[0]
     assert seq.images is not None and seq.odometry is not None and seq.radar_mount[:2].tolist() == [1.5, 0.2]
     missing = tmp_path / "missing.toml"
-    missing.write_text('radar_topic = "/nothing"\n')
+    missing.write_text('camera_topic = "/nothing"\n')
     assert main(["stats", specs["rosbag"], "--source-config", str(missing)]) == 2
     assert "/nothing" in capsys.readouterr().err
     typo = tmp_path / "typo.toml"
