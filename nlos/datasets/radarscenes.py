@@ -5,7 +5,9 @@ row per detection, and ``odometry``, one row per ego state), ``scenes.json`` (on
 of one of the four unsynchronised radars: its timestamp as the key, ``sensor_id``,
 ``radar_indices`` ``[start, end)`` into ``radar_data`` and the nearest camera ``image_name``) and
 ``camera/*.jpg``. Scans are grouped into frames by a time window; points stay in the car frame
-(x forward, y left, origin at the rear-axle centre). ``docs/real_data.md`` has the details.
+(x forward, y left, origin at the rear-axle centre). Per-point predictions go back out as the
+official uuid-keyed prediction file (:func:`write_predictions`, :func:`read_predictions`).
+``docs/real_data.md`` has the details.
 """
 
 from __future__ import annotations
@@ -22,8 +24,10 @@ from sim.dataset import DatasetError
 
 from ..labels import compensate
 from .base import Sequence
+from .ragged import group_by_window, ranges
 
-__all__ = ["RADARSCENES_LABELS", "DEFAULT_LABEL_MAP", "RadarScenesConfig", "read_radarscenes"]
+__all__ = ["RADARSCENES_LABELS", "DEFAULT_LABEL_MAP", "PREDICTION_SCHEMAS", "RadarScenesConfig", "read_predictions",
+           "read_radarscenes", "write_predictions"]
 
 # RadarScenes ``label_id`` 0-11, in id order (data set documentation, "radar_data.h5")
 RADARSCENES_LABELS = (
@@ -36,6 +40,14 @@ DEFAULT_LABEL_MAP: tuple[int | None, ...] = (0, 0, 0, 0, 0, 0, 0, 1, 1, 0, 0, 0)
 
 _NUMERIC = "iuf"
 _RADAR_COLUMNS = ("timestamp", "sensor_id", "rcs", "vr", "vr_compensated", "x_cc", "y_cc", "label_id")
+# documented columns kept in ``extra`` where present: per-sensor polar position and the ids the
+# official prediction files and viewer key detections by
+_POLAR_COLUMNS = ("range_sc", "azimuth_sc")
+_ID_COLUMNS = ("uuid", "track_id")
+# radar_scenes.evaluation.PredictionFileSchemas: per point a class, or a class and an instance
+PREDICTION_SCHEMAS = {"semantic": 1, "instance": 2}
+# both spellings appear upstream (the data set's structure page names each once)
+_MOUNT_FILES = ("sensors.json", "sensor.json")
 _ODOMETRY_COLUMNS = ("timestamp", "x_seq", "y_seq", "yaw_seq", "vx")
 _SENSOR_IDS = (1, 2, 3, 4)
 _DROP = -99  # label_map entry None: the point is left out
@@ -113,7 +125,7 @@ def read_radarscenes(path: str | Path, config: RadarScenesConfig | None = None) 
 def _read_sequence(folder: Path, config: RadarScenesConfig) -> Sequence:
     h5 = folder / "radar_data.h5"
     meta = _read_scenes(folder / "scenes.json")
-    radar, odo = _read_h5(h5)
+    radar, odo, optional = _read_h5(h5)
     keys, scan_t, scan_sensor, bounds = _scans(meta, radar, folder)
     length = bounds[:, 1] - bounds[:, 0]
 
@@ -123,11 +135,11 @@ def _read_sequence(folder: Path, config: RadarScenesConfig) -> Sequence:
     scans = np.flatnonzero(keep_scan)
     if len(scans) == 0:
         raise DatasetError(f"{folder / 'scenes.json'}: no scenes of sensors {config.sensors}")
-    frame_first = _group(scan_t[scans], round(config.window_s * 1e6))
+    frame_first = group_by_window(scan_t[scans], round(config.window_s * 1e6))
     n_frames = len(frame_first)
     scan_frame = np.repeat(np.arange(n_frames), np.diff(np.append(frame_first, len(scans))))
     frame_t = scan_t[scans][frame_first]
-    rows = _ranges(bounds[scans, 0], length[scans])
+    rows = ranges(bounds[scans, 0], length[scans])
     point_frame = np.repeat(scan_frame, length[scans])
 
     source_label = radar["label_id"][rows].astype(np.int64)
@@ -170,7 +182,8 @@ def _read_sequence(folder: Path, config: RadarScenesConfig) -> Sequence:
         extra={"ignored": ignored,
                "sensor_id": np.repeat(scan_sensor[scans], length[scans])[keep].astype(np.int8),
                "source_label": source_label[keep],
-               "scans_per_frame": np.bincount(scan_frame, minlength=n_frames)},
+               "scans_per_frame": np.bincount(scan_frame, minlength=n_frames),
+               **{name: column[rows][keep] for name, column in optional.items()}},
     )
     mounts = _read_mounts(folder)
     if mounts is not None:
@@ -196,7 +209,7 @@ def _scans(meta: dict, radar: np.ndarray, folder: Path) -> tuple[list[str], np.n
         raise DatasetError(f"{folder / 'scenes.json'}: scenes[{keys[int(np.argmax(bad))]}].radar_indices "
                            f"{bounds[bad][0].tolist()} must satisfy 0 <= start <= end <= {n_rows} (rows of radar_data)")
     length = bounds[:, 1] - bounds[:, 0]
-    rows = _ranges(bounds[:, 0], length)
+    rows = ranges(bounds[:, 0], length)
     coverage = np.bincount(rows, minlength=n_rows)
     if coverage.max(initial=0) > 1:
         raise DatasetError(f"{folder / 'scenes.json'}: radar_indices of different scenes overlap "
@@ -219,21 +232,6 @@ def _pose_at(odo: np.ndarray, t: np.ndarray) -> np.ndarray:
     cols = (odo["x_seq"], odo["y_seq"], np.unwrap(odo["yaw_seq"].astype(np.float64)))
     return np.column_stack([np.interp(np.asarray(t, dtype=np.float64), ot, c.astype(np.float64),
                                       left=np.nan, right=np.nan) for c in cols])
-
-
-def _ranges(start: np.ndarray, length: np.ndarray) -> np.ndarray:
-    """Concatenation of ``arange(start[i], start[i] + length[i])`` without a loop."""
-    ends = np.cumsum(length)
-    return np.arange(ends[-1] if len(ends) else 0) - np.repeat(ends - length - start, length)
-
-
-def _group(t: np.ndarray, window: int) -> np.ndarray:
-    """Index of the first scan of each frame for sorted scan times ``t`` (us), window in us."""
-    first, i = [], 0
-    while i < len(t):
-        first.append(i)
-        i = max(i + 1, int(np.searchsorted(t, t[i] + window, side="left")))
-    return np.array(first, dtype=np.int64)
 
 
 def _read_scenes(file: Path) -> dict:
@@ -264,14 +262,17 @@ def _read_scenes(file: Path) -> dict:
     return meta
 
 
-def _read_h5(file: Path) -> tuple[np.ndarray, np.ndarray]:
-    """The needed columns of ``radar_data`` and ``odometry`` as structured arrays."""
+def _read_h5(file: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """The needed columns of ``radar_data`` and ``odometry`` as structured arrays, and the
+    optional ``radar_data`` columns present (polar position as float64, ids as bytes)."""
     if not file.exists():
         raise DatasetError(f"{file}: missing (every RadarScenes sequence folder has a radar_data.h5)")
     try:
         with h5py.File(file, "r") as f:
             radar = _read_table(file, f, "radar_data", _RADAR_COLUMNS)
-            return radar, _read_table(file, f, "odometry", _ODOMETRY_COLUMNS)
+            optional = {col: _read_column(file, f["radar_data"], col) for col in _POLAR_COLUMNS + _ID_COLUMNS
+                        if col in f["radar_data"].dtype.names}
+            return radar, _read_table(file, f, "odometry", _ODOMETRY_COLUMNS), optional
     except OSError as err:
         raise DatasetError(f"{file}: not a readable HDF5 file (truncated or corrupt?): {err}") from err
 
@@ -291,10 +292,24 @@ def _read_table(file: Path, f: h5py.File, name: str, columns: tuple[str, ...]) -
     return table
 
 
+def _read_column(file: Path, ds: h5py.Dataset, col: str) -> np.ndarray:
+    """One optional ``radar_data`` column: a number as float64, an id (fixed or variable-length
+    string) as bytes."""
+    kind = ds.dtype[col].kind
+    if col in _POLAR_COLUMNS and kind in _NUMERIC and not ds.dtype[col].shape:
+        return ds.fields([col])[()][col].astype(np.float64)
+    if col in _ID_COLUMNS and (kind == "S" or h5py.check_string_dtype(ds.dtype[col]) is not None):
+        values = ds.fields([col])[()][col]
+        return np.array([v.encode() if isinstance(v, str) else v for v in values], dtype=np.bytes_) \
+            if values.dtype == object else values.astype(np.bytes_)
+    expected = "a numeric scalar" if col in _POLAR_COLUMNS else "a string"
+    raise DatasetError(f"{file}: radar_data.{col} has type {ds.dtype[col]}; expected {expected}")
+
+
 def _read_mounts(folder: Path) -> np.ndarray | None:
-    """Radar mounts (4, 3) ``[x, y, yaw]`` (car frame, m, rad) of ``sensors.json`` beside or above
-    the sequence folder, row ``id - 1``; None without one."""
-    file = next((p for p in (folder / "sensors.json", folder.parent / "sensors.json") if p.exists()), None)
+    """Radar mounts (4, 3) ``[x, y, yaw]`` (car frame, m, rad) of ``sensors.json`` (or
+    ``sensor.json``) inside or beside the sequence folder, row ``id - 1``; None without one."""
+    file = next((d / n for d in (folder, folder.parent) for n in _MOUNT_FILES if (d / n).exists()), None)
     if file is None:
         return None
     try:
@@ -328,3 +343,70 @@ def _read_images(folder: Path, names: list[str | None], keys: list[str], step: i
                                "like the sequence's other images")
         decoded[name] = img
     return np.stack([decoded[n] for n in names])
+
+
+def write_predictions(file: str | Path, seq: Sequence, classes: np.ndarray, instances: np.ndarray | None = None,
+                      label_map: tuple[int | None, ...] = DEFAULT_LABEL_MAP) -> dict:
+    """Write per-point predictions of a RadarScenes sequence as the official prediction file
+    (``radar_scenes.evaluation.per_point_predictions_to_json``), which its viewer reads.
+
+    Args:
+        file: the JSON file to write.
+        seq: a sequence read by :func:`read_radarscenes` (its ``extra["uuid"]`` keys the points).
+        classes: (N,) our class id of each point (0-5; -1 writes no prediction for the point).
+        instances: optional (N,) instance id of each point: the instance schema, ``[class, id]``.
+        label_map: how the sequence was read (``RadarScenesConfig.label_map``): it becomes the
+            file's ``label_mapping`` from RadarScenes ``label_id`` to our ids, so the viewer can
+            mark each prediction right or wrong.
+
+    Returns:
+        The file's contents.
+    """
+    from sim.raytrace import LABEL_NAMES
+
+    if "uuid" not in seq.extra:
+        raise DatasetError(f"{seq.name}: no per-point uuid (radar_data had no 'uuid' column); "
+                           "expected a sequence read from RadarScenes with uuids")
+    classes = np.asarray(classes)
+    for name, values in (("classes", classes), ("instances", instances)):
+        if values is not None and np.shape(values) != (len(seq.points),):
+            raise ValueError(f"{name}: shape {np.shape(values)}; expected ({len(seq.points)},), one per point")
+    has = classes >= 0
+    uuids = [u.decode() for u in seq.extra["uuid"][has].tolist()]
+    values = classes[has].tolist() if instances is None else np.column_stack([classes, instances])[has].tolist()
+    contents = {
+        "schema": PREDICTION_SCHEMAS["semantic" if instances is None else "instance"],
+        "label_mapping": {str(i): v for i, v in enumerate(label_map)},
+        "new_label_names": {str(i): name for i, name in enumerate(LABEL_NAMES)},
+        "predictions": dict(zip(uuids, values)),
+    }
+    Path(file).write_text(json.dumps(contents, indent=2))
+    return contents
+
+
+def read_predictions(file: str | Path, seq: Sequence) -> tuple[np.ndarray, np.ndarray | None]:
+    """Predictions of a RadarScenes prediction file for the points of ``seq``, matched by uuid.
+
+    Returns:
+        (N,) int64 predicted class of each point (-1 where the file has none) and, for the
+        instance schema, (N,) int64 predicted instance (-1 where none), else None.
+    """
+    file = Path(file)
+    if "uuid" not in seq.extra:
+        raise DatasetError(f"{seq.name}: no per-point uuid to match {file} by")
+    try:
+        data = json.loads(file.read_text())
+        schema, predictions = data["schema"], data["predictions"]
+        width = {PREDICTION_SCHEMAS["semantic"]: 1, PREDICTION_SCHEMAS["instance"]: 2}[schema]
+        keys = np.array([k.encode() for k in predictions], dtype=np.bytes_)
+        table = np.array(list(predictions.values()), dtype=np.int64).reshape(len(keys), width)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
+        raise DatasetError(f"{file}: expected a RadarScenes prediction file (JSON: 'schema' 1 or 2, 'predictions' "
+                           f"keyed by uuid, each a class or [class, instance]): {err!r}") from err
+    order = np.argsort(keys)
+    keys, table = keys[order], table[order]
+    uuid = seq.extra["uuid"]
+    at = np.clip(np.searchsorted(keys, uuid), 0, max(len(keys) - 1, 0))
+    found = (keys[at] == uuid) if len(keys) else np.zeros(len(uuid), dtype=bool)
+    out = np.where(found[:, None], table[at] if len(keys) else -1, -1)
+    return out[:, 0], (out[:, 1] if width == 2 else None)

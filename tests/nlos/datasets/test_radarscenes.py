@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from nlos.datasets.radarscenes import DEFAULT_LABEL_MAP, RadarScenesConfig, read_radarscenes
+from nlos.datasets.radarscenes import (DEFAULT_LABEL_MAP, RadarScenesConfig, read_predictions, read_radarscenes,
+                                       write_predictions)
 from sim.dataset import DatasetError
 
 # three cycles of the four radars, 61 ms apart; sensor k scans at its own offset in a cycle
@@ -47,7 +48,11 @@ def make_radar(extra_rows: int = 0) -> np.ndarray:
     rows["x_cc"], rows["y_cc"] = 3.0 + i, -2.0 + 0.5 * i
     rows["vr"], rows["vr_compensated"], rows["rcs"] = -1.0 - 0.1 * i, 0.2 * i, -10.0 + i
     rows["label_id"] = i % 12
-    rows["track_id"][rows["label_id"] != 11] = b"track"
+    rows["range_sc"], rows["azimuth_sc"] = 1.0 + 0.5 * i, -0.9 + 0.05 * i
+    rows["uuid"] = [f"{k:032x}".encode() for k in 7919 * i]  # unique, not in row order
+    # the data set leaves track_id empty for the static environment; a dynamic object keeps one per track
+    rows["track_id"] = [f"track-{k % 3}".encode() for k in i]
+    rows["track_id"][rows["label_id"] == 11] = b""
     # world positions as the data set stores them: car frame at the scan time -> sequence frame
     pose = ego_pose(rows["timestamp"][:n])
     c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
@@ -216,12 +221,14 @@ def _missing_column(folder: Path) -> None:
         f["radar_data"] = radar[names]
 
 
-def _mistyped_column(folder: Path) -> None:
-    radar = make_radar()
-    dtype = [(n, "S8" if n == "x_cc" else radar.dtype[n]) for n in radar.dtype.names]
-    with h5py.File(folder / "radar_data.h5", "a") as f:
-        del f["radar_data"]
-        f["radar_data"] = np.zeros(len(radar), dtype)
+def _retyped(column: str, dtype: str):
+    """A damage that gives ``radar_data.column`` another type (and every row zeros)."""
+    def damage(folder: Path) -> None:
+        radar = make_radar()
+        with h5py.File(folder / "radar_data.h5", "a") as f:
+            del f["radar_data"]
+            f["radar_data"] = np.zeros(len(radar), [(n, dtype if n == column else radar.dtype[n]) for n in radar.dtype.names])
+    return damage
 
 
 def _truncated(folder: Path) -> None:
@@ -255,14 +262,15 @@ def _shifted_indices(folder: Path) -> None:
     (lambda f: (f / "radar_data.h5").unlink(), "radar_data.h5", ["missing"]),
     (lambda f: (f / "scenes.json").unlink(), "scenes.json", ["missing"]),
     (_missing_column, "radar_data.h5", ["radar_data", "vr_compensated"]),
-    (_mistyped_column, "radar_data.h5", ["radar_data.x_cc", "numeric"]),
+    (_retyped("x_cc", "S8"), "radar_data.h5", ["radar_data.x_cc", "numeric"]),
+    (_retyped("uuid", "<i8"), "radar_data.h5", ["radar_data.uuid", "string"]),
     (_truncated, "radar_data.h5", ["truncated"]),
     (_drop_scene_key, "scenes.json", [str(SCAN_T[3]), "radar_indices"]),
     (lambda f: (f / "scenes.json").write_text('{"sequence_name": "x", "scenes": {}}'), "scenes.json", ["category"]),
     (_bad_label, "radar_data.h5", ["label_id", "row 4"]),
     (_shifted_indices, "radar_data.h5", ["timestamp", "row"]),
     (lambda f: (f / "camera" / f"{T0_US + 61_000}.jpg").unlink(), f"{T0_US + 61_000}.jpg", ["missing"]),
-], ids=["no-h5", "no-scenes", "missing-column", "mistyped-column", "truncated-h5", "scene-key",
+], ids=["no-h5", "no-scenes", "missing-column", "mistyped-column", "numeric-uuid", "truncated-h5", "scene-key",
         "top-key", "label-range", "indices-misaligned", "no-image"])
 def test_malformed_sequences_name_file_and_field(tmp_path, damage, file, words):
     folder = write_sequence(tmp_path / "sequence_1", images=True)
@@ -276,3 +284,63 @@ def test_malformed_sequences_name_file_and_field(tmp_path, damage, file, words):
 def test_no_sequence_in_folder(tmp_path):
     with pytest.raises(DatasetError, match="no RadarScenes sequence"):
         read_radarscenes(tmp_path)
+
+
+# animals left out: the kept rows are not all rows
+NO_ANIMALS = DEFAULT_LABEL_MAP[:9] + (None,) + DEFAULT_LABEL_MAP[10:]
+
+
+def test_ids_and_polar_columns_kept_per_point(tmp_path):
+    (seq,) = read_radarscenes(write_sequence(tmp_path / "s"), RadarScenesConfig(label_map=NO_ANIMALS))
+    radar = make_radar()
+    kept = radar[radar["label_id"] != 9]
+    for column in ("uuid", "track_id", "range_sc", "azimuth_sc"):
+        np.testing.assert_array_equal(seq.extra[column], kept[column])
+    assert seq.extra["uuid"].dtype.kind == "S" and len(set(seq.extra["uuid"].tolist())) == len(seq.points)
+
+
+def test_predictions_round_trip_through_the_official_file(tmp_path):
+    (seq,) = read_radarscenes(write_sequence(tmp_path / "s"), RadarScenesConfig(label_map=NO_ANIMALS))
+    n = len(seq.points)
+    classes = np.arange(n) * 5 % 7 - 1  # -1 (no prediction) to 5
+    _, instances = np.unique(seq.extra["track_id"], return_inverse=True)
+    contents = write_predictions(tmp_path / "pred.json", seq, classes, instances, label_map=NO_ANIMALS)
+    data = json.loads((tmp_path / "pred.json").read_text())
+    assert data == json.loads(json.dumps(contents))
+    # the viewer's schema: 2 = [class, instance] per uuid; the label mapping it scores against
+    assert data["schema"] == 2 and data["label_mapping"]["9"] is None and data["label_mapping"]["7"] == 1
+    assert data["new_label_names"]["3"] == "3rd bounce"
+    radar = make_radar()
+    row_of = {u.decode(): i for i, u in enumerate(radar["uuid"])}
+    assert len(data["predictions"]) == int((classes >= 0).sum())
+    track_instance = {}
+    for uuid, (cls, inst) in data["predictions"].items():
+        row = row_of[uuid]
+        point = int(np.flatnonzero(seq.extra["uuid"] == uuid.encode())[0])
+        assert cls == classes[point] >= 0
+        np.testing.assert_allclose(seq.points[point, 0], radar["x_cc"][row], atol=1e-5)
+        # one instance per RadarScenes track and one track per instance
+        assert track_instance.setdefault(radar["track_id"][row], inst) == inst
+    assert len(set(track_instance.values())) == len(track_instance)
+    back, back_instances = read_predictions(tmp_path / "pred.json", seq)
+    np.testing.assert_array_equal(back, np.where(classes >= 0, classes, -1))
+    np.testing.assert_array_equal(back_instances, np.where(classes >= 0, instances, -1))
+    # the semantic schema: one class per uuid
+    write_predictions(tmp_path / "sem.json", seq, classes)
+    assert json.loads((tmp_path / "sem.json").read_text())["schema"] == 1
+    assert read_predictions(tmp_path / "sem.json", seq)[1] is None
+    with pytest.raises(ValueError, match="classes"):
+        write_predictions(tmp_path / "bad.json", seq, classes[:-1])
+    (tmp_path / "bad.json").write_text('{"schema": 3, "predictions": {}}')
+    with pytest.raises(DatasetError, match="bad.json.*schema"):
+        read_predictions(tmp_path / "bad.json", seq)
+
+
+@pytest.mark.parametrize("name", ["sensors.json", "sensor.json"])
+def test_both_spellings_of_the_mount_file(tmp_path, name):
+    folder = write_sequence(tmp_path / "sequence_3")
+    mounts = {f"radar_{i}": {"id": i, "x": 3.0 + i, "y": -1.0 + i, "yaw": 0.1 * i} for i in range(1, 5)}
+    (folder / name).write_text(json.dumps(mounts))
+    (seq,) = read_radarscenes(folder)
+    np.testing.assert_allclose(seq.extra["sensor_mounts"], [[3.0 + i, -1.0 + i, 0.1 * i] for i in range(1, 5)])
+    np.testing.assert_array_equal(seq.extra["sensor"], seq.extra["sensor_id"] - 1)
