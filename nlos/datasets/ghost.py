@@ -5,10 +5,13 @@ Format as documented in https://github.com/flkraus/ghosts (``README.md``, ``labe
 it holds two compound datasets, ``radar`` (one row per detection of either front radar) and
 ``lidar`` (one row per lidar point). Points come out in the dataset's car frame (x forward, y left,
 m), which is documented as common to both radars, so ``Sequence.radar_mount`` is zero.
+:func:`split_by_scenario` splits sequences so that no scenario spans two splits.
 """
 
 from __future__ import annotations
 
+import json
+import warnings
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -19,7 +22,7 @@ from sim.dataset import DatasetError
 
 from .base import Sequence
 
-__all__ = ["GhostConfig", "decode_label", "read_ghost"]
+__all__ = ["GhostConfig", "PRESETS", "decode_label", "read_ghost", "split_by_scenario"]
 
 # documented mounting positions in the car frame: x, y, z (m), yaw (rad); the lidar is not rotated
 RADAR_MOUNTS = {"left": (3.739, 0.658, 0.0305, 0.523599), "right": (3.739, -0.658, 0.0305, -0.523599)}
@@ -28,13 +31,16 @@ SENSORS = ("left", "right")  # extra["sensor"] holds the index into this tuple
 
 # What a label code can mean once decoded; GhostConfig has one id field per name.
 CATEGORIES = ("background", "ignore", "noise", "sketchy", "other_class", "first", "second", "third",
-              "third_other", "order_1_or_2", "order_2_or_3", "undecided")
+              "third_other", "order_1_or_2", "order_2_or_3", "undecided", "undocumented")
 _CAT = {name: i for i, name in enumerate(CATEGORIES)}
 _ORDERS = (0, 1, 2, 3, 4, 6)  # documented values of the O digit (a 3-bit set of possible orders)
 _CODE_RULE = ("0 (background), -1 (ignore), -2 (noise) or a 4-digit code CMTO with an optional minus "
               "sign: C class 1-5, M is_main 0-1, T type 0-3, O order in {0, 1, 2, 3, 4, 6}")
 _TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 _SPLITS = ("train", "val", "test")
+_MAIN_OBJECTS = ("ped", "cycl")  # the class part of the file names: the main object of each sequence
+# ``mirror`` values that name no surface (the column is "only valid for certain multi bounce reflection")
+_NO_MIRROR = ("", "none", "nan", "null")
 
 _INT, _NUM, _STR, _BOOL = "iu", "iuf", "SUO", "biu"  # numpy dtype kinds a column may have
 _KIND_TEXT = {_INT: "an integer column", _NUM: "a numeric column", _STR: "a string column",
@@ -56,6 +62,9 @@ class GhostConfig:
             (radar -> wall -> object -> wall -> radar). third_other: order 3 of type 1, "1 or 2" or
             undecided. order_1_or_2, order_2_or_3: the ambiguous orders O = 3 and O = 6.
             undecided: order O = 0 (higher-order or random multipath, other objects' multipath).
+            undocumented: codes outside the documented convention (e.g. 1152), unless
+            ``strict_labels``; counted, and warned about once per file.
+        strict_labels: raise on an undocumented code instead.
         target_classes: class digits treated as our targets (1 pedestrian, 2 cyclist, 3 car,
             4 large vehicle, 5 motorcycle).
         time_unit: unit of the ``frame_timestamp``/``timestamp`` columns, ``"s"``, ``"ms"``, ``"us"``,
@@ -68,6 +77,12 @@ class GhostConfig:
             dataset does not document its sign, so 1 keeps it as stored.
         radar_height_m: height of the car-frame origin above the ground (m), which the dataset
             does not document (the radars sit at z = 0.0305 m in that frame).
+        scenario_split: ``(val, test)`` fractions of the scenarios (or groups of
+            ``scenario_groups``) for :func:`split_by_scenario`, applied by ``read_ghost`` in place
+            of the folder splits; None keeps the dataset's own split.
+        scenario_groups: scenarios that must share a split (e.g. ones where only the car position
+            differs), each a tuple of ``scenario-xx`` names.
+        split_seed: seed of that split.
     """
 
     background: int = 0
@@ -82,12 +97,17 @@ class GhostConfig:
     order_1_or_2: int = -1
     order_2_or_3: int = -1
     undecided: int = -1
+    undocumented: int = -1
+    strict_labels: bool = False
     target_classes: tuple[int, ...] = (1,)
     time_unit: str = "auto"
     lidar_max_dt_s: float | None = None
     mount_tolerance_m: float | None = None
     doppler_sign: float = 1.0
     radar_height_m: float = 0.0
+    scenario_split: tuple[float, float] | None = None
+    scenario_groups: tuple[tuple[str, ...], ...] = ()
+    split_seed: int = 0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -104,6 +124,14 @@ class GhostConfig:
             raise ValueError(f"GhostConfig.lidar_max_dt_s = {self.lidar_max_dt_s!r}; expected > 0 or None")
         if self.mount_tolerance_m is not None and not self.mount_tolerance_m >= 0:
             raise ValueError(f"GhostConfig.mount_tolerance_m = {self.mount_tolerance_m!r}; expected >= 0 or None")
+        if self.scenario_split is not None and not (len(self.scenario_split) == 2 and min(self.scenario_split) >= 0
+                                                    and sum(self.scenario_split) < 1):
+            raise ValueError(f"GhostConfig.scenario_split = {self.scenario_split!r}; expected (val, test) "
+                             "fractions >= 0 with val + test < 1, or None")
+        grouped = [name for group in self.scenario_groups for name in group]
+        if len(grouped) != len(set(grouped)):
+            raise ValueError(f"GhostConfig.scenario_groups = {self.scenario_groups!r}; expected each scenario "
+                             "in one group at most")
 
     def id_table(self) -> np.ndarray:
         """(len(CATEGORIES),) int64: our id for each category (``sketchy`` None is never looked up)."""
@@ -111,8 +139,9 @@ class GhostConfig:
 
 
 def _categorize(codes: np.ndarray, decode_sketchy: bool, target_classes: tuple[int, ...],
-                where: str = "label_id") -> np.ndarray:
-    """(N,) int8 index into CATEGORIES of each label code; DatasetError for undocumented codes."""
+                where: str = "label_id", strict: bool = False) -> np.ndarray:
+    """(N,) int8 index into CATEGORIES of each label code; undocumented codes are category
+    ``undocumented`` (with a warning), or a DatasetError if ``strict``."""
     codes = np.asarray(codes)
     if codes.dtype.kind not in _INT:
         raise DatasetError(f"{where}: dtype {codes.dtype}; expected integer label codes")
@@ -123,9 +152,12 @@ def _categorize(codes: np.ndarray, decode_sketchy: bool, target_classes: tuple[i
     four = (a >= 1000) & (a <= 9999)
     valid = special | (four & (c >= 1) & (c <= 5) & (m <= 1) & (t <= 3) & np.isin(o, _ORDERS))
     if not valid.all():
-        bad = np.unique(codes[~valid])
-        raise DatasetError(f"{where}: {int((~valid).sum())} rows have undocumented label codes "
-                           f"{bad[:8].tolist()}; expected {_CODE_RULE}")
+        text = (f"{where}: {int((~valid).sum())} rows have undocumented label codes "
+                f"{np.unique(codes[~valid])[:8].tolist()}")
+        if strict:
+            raise DatasetError(f"{text}; expected {_CODE_RULE}")
+        warnings.warn(f"{text}: counted as ignored['undocumented'] (GhostConfig.strict_labels raises)",
+                      UserWarning, stacklevel=3)
     cat = np.full(codes.shape, _CAT["undecided"], dtype=np.int8)
     cat[o == 1] = _CAT["first"]
     cat[o == 2] = _CAT["second"]
@@ -142,6 +174,7 @@ def _categorize(codes: np.ndarray, decode_sketchy: bool, target_classes: tuple[i
     cat[codes == 0] = _CAT["background"]
     cat[codes == -1] = _CAT["ignore"]
     cat[codes == -2] = _CAT["noise"]
+    cat[~valid] = _CAT["undocumented"]
     return cat
 
 
@@ -149,10 +182,11 @@ def decode_label(codes: np.ndarray, config: GhostConfig | None = None) -> np.nda
     """Our class ids (int64, same shape) of the dataset's ``label_id`` codes.
 
     Raises:
-        DatasetError: a code outside the documented convention, or non-integer codes.
+        DatasetError: non-integer codes, or with ``strict_labels`` a code outside the documented
+            convention.
     """
     config = config or GhostConfig()
-    cat = _categorize(codes, config.sketchy is None, config.target_classes)
+    cat = _categorize(codes, config.sketchy is None, config.target_classes, strict=config.strict_labels)
     return config.id_table()[cat]
 
 
@@ -171,14 +205,46 @@ def _column(arr: np.ndarray, name: str, kinds: str, where: str, finite: bool = T
     return col
 
 
-def _sensor_index(col: np.ndarray, where: str) -> np.ndarray:
-    """(N,) int8 index into SENSORS of the ``sensor`` column (fixed or variable-length strings)."""
+def _strings(col: np.ndarray) -> tuple[list[str], np.ndarray]:
+    """The distinct values of a string column (fixed or variable-length) and each row's index into them."""
     values, inverse = np.unique(col, return_inverse=True)
-    names = [v.decode() if isinstance(v, bytes) else str(v) for v in values.tolist()]
+    return [v.decode() if isinstance(v, bytes) else str(v) for v in values.tolist()], inverse.reshape(-1)
+
+
+def _sensor_index(col: np.ndarray, where: str) -> np.ndarray:
+    """(N,) int8 index into SENSORS of the ``sensor`` column."""
+    names, inverse = _strings(col)
     unknown = [n for n in names if n not in SENSORS]
     if unknown:
         raise DatasetError(f"{where} column 'sensor' has values {unknown}; expected one of {list(SENSORS)}")
-    return np.array([SENSORS.index(n) for n in names], dtype=np.int8)[inverse.reshape(-1)]
+    return np.array([SENSORS.index(n) for n in names], dtype=np.int8)[inverse]
+
+
+def _mirror_index(col: np.ndarray) -> tuple[tuple[str, ...], np.ndarray]:
+    """Names of the reflecting surfaces in the ``mirror`` column and each row's index into them
+    (int16, -1 where the row names none)."""
+    names, inverse = _strings(col)
+    named = np.array([n.strip().lower() not in _NO_MIRROR for n in names], dtype=bool)
+    lookup = np.where(named, np.cumsum(named) - 1, -1).astype(np.int16)
+    return tuple(n.strip() for n, keep in zip(names, named) if keep), lookup[inverse]
+
+
+def _mirror_descriptions(path: Path) -> dict[str, str] | None:
+    """The sequence's ``<name>_mirrors.json`` of the dataset's ``mirrors.zip`` (surface name ->
+    description), beside the file or in a ``mirrors`` folder beside it or up to two folders up."""
+    name = f"{path.stem}_mirrors.json"
+    for folder in list(path.parents)[:3]:
+        for file in (folder / name, folder / "mirrors" / name):
+            if not file.is_file():
+                continue
+            try:
+                data = json.loads(file.read_text())
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+                raise DatasetError(f"{file}: not readable JSON ({err}); expected surface names and descriptions") from err
+            if not isinstance(data, dict) or not all(isinstance(v, str) for v in data.values()):
+                raise DatasetError(f"{file}: expected an object of surface name -> description strings")
+            return data
+    return None
 
 
 def _time_scale(frame_times: np.ndarray, unit: str, where: str) -> tuple[float, str]:
@@ -242,13 +308,15 @@ def _align_lidar(frame_times: np.ndarray, lidar_times: np.ndarray, max_dt: float
     return k, np.abs(frame_times[k] - lidar_times) <= max_dt
 
 
-def _name_parts(path: Path) -> tuple[str | None, str | None]:
-    """Split (from the parent folder, else ``..._split.h5``) and scenario (``scenario-xx_...``)."""
+def _name_parts(path: Path) -> tuple[str | None, str | None, tuple[str, ...] | None]:
+    """Split (from the parent folder, else ``..._split.h5``), scenario (``scenario-xx_...``) and
+    main objects (the ``ped``/``cycl`` part before the split: one, or one per overlaid sequence)."""
     tokens = path.stem.split("_")
     # the folder first: the dataset's README lists files named *_train.h5 inside virtual/val/
     split = path.parent.name if path.parent.name in _SPLITS else (tokens[-1] if tokens[-1] in _SPLITS else None)
     layout = tokens[0] if tokens[0].startswith("scenario-") else None
-    return split, layout
+    main = tuple(tokens[-2].split("-")) if len(tokens) > 2 else ()
+    return split, layout, main if main and set(main) <= set(_MAIN_OBJECTS) else None
 
 
 def _read_file(path: Path, config: GhostConfig) -> Sequence:
@@ -264,7 +332,8 @@ def _read_file(path: Path, config: GhostConfig) -> Sequence:
     x, y, vr, amp = (_column(radar, c, _NUM, where)[order].astype(np.float64)
                      for c in ("x_cc", "y_cc", "vr_sc", "amp"))
     codes = _column(radar, "label_id", _INT, where)[order].astype(np.int64)
-    cat = _categorize(codes, config.sketchy is None, config.target_classes, f"{where} column 'label_id'")
+    cat = _categorize(codes, config.sketchy is None, config.target_classes, f"{where} column 'label_id'",
+                      config.strict_labels)
     labels = config.id_table()[cat]
 
     frame_ids, starts = np.unique(frame, return_index=True)
@@ -321,8 +390,14 @@ def _read_file(path: Path, config: GhostConfig) -> Sequence:
         extra["instance_id"] = _column(radar, "instance_id", _INT, where)[order].astype(np.int64)
     if "group" in radar.dtype.names:
         extra["group"] = _column(radar, "group", _BOOL, where)[order].astype(bool)
+    if "mirror" in radar.dtype.names:
+        extra["mirror_names"], extra["mirror"] = _mirror_index(_column(radar, "mirror", _STR, where)[order])
+        descriptions = _mirror_descriptions(path)
+        if descriptions is not None:
+            extra["mirror_descriptions"] = descriptions
 
-    split, layout = _name_parts(path)
+    split, layout, main = _name_parts(path)
+    extra["main_objects"] = main
     return Sequence(
         name=path.name, ego=None, split=split, layout=layout, time=time, offsets=offsets,
         points=np.column_stack([x, y, config.doppler_sign * vr, amp]), labels=labels,
@@ -345,8 +420,8 @@ def read_ghost(path: str | Path, config: GhostConfig | None = None) -> list[Sequ
 
     Raises:
         DatasetError: a missing path, an unreadable file, a missing dataset or column, a column of
-            the wrong type, a non-finite radar value or an undocumented label code; the message
-            names the file and the field.
+            the wrong type, a non-finite radar value or (``strict_labels``) an undocumented label
+            code; the message names the file and the field.
     """
     config = config or GhostConfig()
     path = Path(path)
@@ -358,4 +433,41 @@ def read_ghost(path: str | Path, config: GhostConfig | None = None) -> list[Sequ
         files = [path]
     else:
         raise DatasetError(f"{path}: no such file or directory; expected a .h5 file or a directory of them")
-    return [_read_file(f, config) for f in files]
+    sequences = [_read_file(f, config) for f in files]
+    if config.scenario_split is not None:
+        split_by_scenario(sequences, *config.scenario_split, seed=config.split_seed, together=config.scenario_groups)
+    return sequences
+
+
+# Named configurations. Cyclists are the main object of 55 of the 111 original sequences, with
+# multipath labels as detailed as the pedestrians': "vru" keeps both as targets.
+PRESETS = {"pedestrian": GhostConfig(), "vru": GhostConfig(target_classes=(1, 2))}
+
+
+def split_by_scenario(sequences: list[Sequence], val: float = 0.15, test: float = 0.2, seed: int = 0,
+                      together: tuple[tuple[str, ...], ...] = ()) -> dict[str, str]:
+    """Set ``split`` of every sequence so that each scenario (``layout``), and each group of
+    scenarios in ``together``, lies in one split, as the dataset's README asks of other splits.
+
+    The groups (a scenario alone, or a ``together`` tuple) are shuffled with ``seed``; the first
+    ``round(test * n)`` of the n groups go to ``"test"``, the next ``round(val * n)`` to ``"val"``,
+    the rest to ``"train"``.
+
+    Returns:
+        The split of each scenario.
+    """
+    if not (val >= 0 and test >= 0 and val + test < 1):
+        raise ValueError(f"val, test = {val}, {test}: expected fractions >= 0 with val + test < 1")
+    unnamed = [s.name for s in sequences if s.layout is None]
+    if unnamed:
+        raise DatasetError(f"{unnamed[0]}: no scenario in the file name (scenario-xx_...); expected every "
+                           "sequence to name its scenario to split by scenario")
+    group_of = {name: "+".join(group) for group in together for name in group}
+    groups = sorted({group_of.get(s.layout, s.layout) for s in sequences})
+    n_test, n_val = round(test * len(groups)), round(val * len(groups))
+    rank = np.empty(len(groups), dtype=np.int64)
+    rank[np.random.default_rng(seed).permutation(len(groups))] = np.arange(len(groups))
+    split_of = {g: "test" if r < n_test else "val" if r < n_test + n_val else "train" for g, r in zip(groups, rank)}
+    for seq in sequences:
+        seq.split = split_of[group_of.get(seq.layout, seq.layout)]
+    return {s.layout: s.split for s in sequences}

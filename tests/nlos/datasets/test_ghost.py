@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import json
+
 import h5py
 import numpy as np
 import pytest
 
-from nlos.datasets.ghost import CATEGORIES, GhostConfig, decode_label, read_ghost
+from nlos.datasets.ghost import CATEGORIES, PRESETS, GhostConfig, decode_label, read_ghost, split_by_scenario
 from sim.dataset import DatasetError
 
 LEFT = (3.739, 0.658, 0.523599)  # documented mounts: x, y (m), yaw (rad)
@@ -100,10 +102,29 @@ def test_decode_label_vectorised_keeps_shape():
     assert decode_label(codes).tolist() == [[0, 1], [3, -1]]
 
 
-@pytest.mark.parametrize("code", [1, 5, 999, -3, -999, 10000, -10000, 6111, 111, 1211, 1141, 1115, 1117, -6111, 9111])
-def test_decode_label_rejects_undocumented_codes(code):
+UNDOCUMENTED = [1, 5, 999, -3, -999, 10000, -10000, 6111, 111, 1211, 1141, 1115, 1117, -6111, 9111, 1152]
+
+
+@pytest.mark.parametrize("code", UNDOCUMENTED)
+def test_undocumented_codes_are_unknown_or_rejected_when_strict(code):
+    with pytest.warns(UserWarning, match=rf"label_id.*\[{code}\].*undocumented"):
+        assert decode_label(np.array([0, code, 1111])).tolist() == [0, -1, 1]
     with pytest.raises(DatasetError, match=rf"label_id.*\[{code}\]"):
-        decode_label(np.array([0, code]))
+        decode_label(np.array([0, code]), GhostConfig(strict_labels=True))
+
+
+def test_an_undocumented_code_is_counted_not_fatal(tmp_path):
+    radar = _basic()
+    radar["label_id"][[0, 3]] = [1152, 1152]  # both rows of frame 2; the other codes are documented
+    path = _write(tmp_path / "scenario-07_sequence-01_ped_train.h5", radar, _lidar([], []))
+    with pytest.warns(UserWarning, match=r"scenario-07.*'label_id'.*2 rows.*\[1152\]"):
+        (seq,) = read_ghost(path)
+    order = [1, 4, 2, 0, 3]
+    assert seq.labels.tolist() == [0, 3, 2, -1, -1]
+    assert seq.extra["label_code"].tolist() == radar["label_id"][order].tolist()
+    assert seq.extra["ignored"]["undocumented"] == 2 and seq.extra["ignored"]["ignore"] == 0
+    with pytest.raises(DatasetError, match=r"scenario-07.*label_id.*\[1152\]"):
+        read_ghost(path, GhostConfig(strict_labels=True))
 
 
 def test_decode_label_rejects_float_codes():
@@ -140,6 +161,7 @@ def test_original_v11_groups_frames_and_counts_ignored(tmp_path):
     assert seq.extra["ignored"] == {**dict.fromkeys(CATEGORIES, 0), "ignore": 1,
                                     "lidar_nonfinite": 0, "lidar_unmatched": 0}
     assert seq.radar_mount.tolist() == [0.0, 0.0, 0.0] and seq.odometry is None and seq.ego is None
+    assert seq.extra["main_objects"] == ("ped",)
 
 
 def test_ignored_counts_by_reason_only_for_ignored_points(tmp_path):
@@ -273,7 +295,6 @@ def _case(name: str, tmp_path: Path) -> Path:
         "radar_empty": (radar[:0], lidar),
         "label_float": (_retyped(radar, "label_id", radar["label_id"].astype("<f8")), lidar),
         "label_string": (_retyped(radar, "label_id", radar["label_id"].astype("S6")), lidar),
-        "label_unknown": (_edited(radar, "label_id", 1, 1117), lidar),
         "x_missing": (_without(radar, "x_cc"), lidar),
         "x_nan": (_edited(radar, "x_cc", 2, np.nan), lidar),
         "frame_float": (_retyped(radar, "frame", radar["frame"].astype("<f8")), lidar),
@@ -291,7 +312,7 @@ MALFORMED = [
     ("no_radar", "'radar'"), ("no_lidar", "'lidar'"), ("radar_not_compound", "'radar'.*compound"),
     ("radar_empty", "'radar' has no rows"),
     ("label_float", "'label_id'.*float64.*integer"), ("label_string", "'label_id'.*S6.*integer"),
-    ("label_unknown", "'label_id'.*\\[1117\\]"), ("x_missing", "no column 'x_cc'"),
+    ("x_missing", "no column 'x_cc'"),
     ("x_nan", "'x_cc'.*non-finite"), ("frame_float", "'frame'.*integer"),
     ("sensor_unknown", "'sensor'.*front"), ("sensor_int", "'sensor'.*int32.*string"),
     ("time_backwards", "'frame_timestamp' decreases"),
@@ -320,3 +341,62 @@ def test_frame_step_fitting_no_unit_raises(tmp_path):
     path = _write(tmp_path / "fast.h5", radar, _lidar([], []))
     with pytest.raises(DatasetError, match="fast.h5.*'frame_timestamp'.*fits no unit"):
         read_ghost(path)
+
+
+def test_vru_preset_keeps_cyclists_as_targets():
+    codes = np.array([2111, 2112, 2124, 2000, 1111, 3011])
+    assert decode_label(codes).tolist() == [-1, -1, -1, -1, 1, -1]
+    assert decode_label(codes, PRESETS["vru"]).tolist() == [1, 2, 3, -1, 1, -1]
+    assert PRESETS["pedestrian"] == GhostConfig()
+
+
+def test_mirror_column_names_the_reflecting_surface(tmp_path):
+    radar = _basic()
+    radar["mirror"] = [b"building_left", b"", b"guard_rail", b"building_left", b"none"]
+    folder = tmp_path / "original" / "train"
+    folder.mkdir(parents=True)
+    path = _write(folder / "scenario-05_sequence-04_cycl_train.h5", radar, _lidar([], []))
+    (seq,) = read_ghost(path)
+    names, index = seq.extra["mirror_names"], seq.extra["mirror"]
+    order = [1, 4, 2, 0, 3]
+    assert sorted(names) == ["building_left", "guard_rail"]
+    assert [names[i] if i >= 0 else None for i in index] == [
+        {b"": None, b"none": None}.get(m, m.decode() if m else None) for m in radar["mirror"][order]]
+    assert "mirror_descriptions" not in seq.extra and seq.extra["main_objects"] == ("cycl",)
+    # the dataset's mirrors.zip unpacked beside original/: a description per surface
+    (tmp_path / "mirrors").mkdir()
+    described = {"building_left": "Industrial building on left hand side with metal doors.",
+                 "guard_rail": "Guard rail in front of car."}
+    (tmp_path / "mirrors" / "scenario-05_sequence-04_cycl_train_mirrors.json").write_text(json.dumps(described))
+    assert read_ghost(path)[0].extra["mirror_descriptions"] == described
+
+
+def _scenario_files(tmp_path: Path, names: list[str]) -> list:
+    for name in names:
+        _write(tmp_path / f"{name}.h5", _basic(), _lidar([], []))
+    return read_ghost(tmp_path)
+
+
+def test_split_by_scenario_keeps_each_scenario_in_one_split(tmp_path):
+    names = [f"scenario-{s:02d}_sequence-0{q}_ped_train" for s in range(1, 11) for q in (1, 2, 3)]
+    seqs = _scenario_files(tmp_path, names)
+    split = split_by_scenario(seqs, val=0.2, test=0.3, seed=4, together=(("scenario-01", "scenario-02"),))
+    assert len(split) == 10 and split["scenario-01"] == split["scenario-02"]
+    # nine groups: round(0.3 * 9) = 3 test, round(0.2 * 9) = 2 val, 4 train
+    groups = {("scenario-01",) if k == "scenario-02" else (k,): v for k, v in split.items()}
+    assert sorted(groups.values()) == ["test"] * 3 + ["train"] * 4 + ["val"] * 2
+    for seq in seqs:
+        assert seq.split == split[seq.layout]
+    again = split_by_scenario(_scenario_files(tmp_path, []), val=0.2, test=0.3, seed=4,
+                              together=(("scenario-01", "scenario-02"),))
+    assert again == split and split_by_scenario(seqs, 0.2, 0.3, seed=5) != split
+    # the same through the reader's configuration (a TOML file can set it)
+    config = GhostConfig(scenario_split=(0.2, 0.3), split_seed=4, scenario_groups=(("scenario-01", "scenario-02"),))
+    assert {s.layout: s.split for s in read_ghost(tmp_path, config)} == split
+    with pytest.raises(ValueError, match="scenario_groups"):
+        GhostConfig(scenario_groups=(("scenario-01",), ("scenario-01", "scenario-03")))
+    with pytest.raises(ValueError, match="scenario_split"):
+        GhostConfig(scenario_split=(0.5, 0.5))
+    _write(tmp_path / "unnamed.h5", _basic(), _lidar([], []))
+    with pytest.raises(DatasetError, match="unnamed.h5.*scenario"):
+        read_ghost(tmp_path, config)
