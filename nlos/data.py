@@ -145,6 +145,8 @@ class FrameDataset(Dataset):
         seq = self.sequences[si]
         cfg = self.config
         pts, rows, age = self._accumulate(si, k, range(k, k - cfg.history, -1))
+        # a source without Doppler or strength (a TI cloud without velocity) has NaN there: no evidence
+        pts[:, 2:4] = np.nan_to_num(pts[:, 2:4], nan=0.0)
         n_query = seq.frame(k).stop - seq.frame(k).start
         sample = {
             "points": torch.from_numpy(np.column_stack([pts, age]).astype(np.float32)),
