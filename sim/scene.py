@@ -14,13 +14,15 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
-from scipy.spatial import ConvexHull
 
 from .geometry import convex_clip, cross2
 from .schema import ConfigError, FieldError, from_dict, load_toml, spec
+
+if TYPE_CHECKING:  # trimesh takes half a second to import: only mesh files need it
+    import trimesh
 
 __all__ = [
     "Material",
@@ -31,6 +33,7 @@ __all__ = [
     "SceneSpec",
     "SceneObject",
     "Reflectors",
+    "Solids",
     "Scene",
     "load_scene",
     "build_scene",
@@ -286,6 +289,28 @@ class Reflectors:
 
 
 @dataclass(frozen=True)
+class Solids:
+    """The scene's closed vertical prisms (walls, boxes, convex meshes) as footprint edges.
+
+    A ray that crosses an edge at a height between its prism's ``zmin`` and ``zmax`` enters or
+    leaves the prism, so it hits the prism's mesh; the tracer uses this to discard reflector
+    sequences that cannot be seen (:mod:`sim.beams`).
+
+    Attributes:
+        a, b: (e, 2) end points of every footprint edge, metres, world frame.
+        zmin, zmax: (e,) vertical extent of the edge's prism, metres.
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    zmin: np.ndarray
+    zmax: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.a)
+
+
+@dataclass(frozen=True)
 class Scene:
     """A built scene.
 
@@ -295,7 +320,8 @@ class Scene:
         objects: the named objects; materials: names, with ``material_specs`` their
             :class:`Material` and ``material_params`` (M, 3) rows
             ``[reflection, backscatter (linear), backscatter_exponent]``.
-        reflectors: the reflecting faces. curbs: (k, 2, 2) road-facing sidewalk edges.
+        reflectors: the reflecting faces. solids: the closed prisms that block rays.
+        curbs: (k, 2, 2) road-facing sidewalk edges.
         bounds: ``[xmin, ymin, xmax, ymax]`` of the structures (ground excluded).
     """
 
@@ -311,6 +337,7 @@ class Scene:
     material_specs: tuple[Material, ...]
     material_params: np.ndarray
     reflectors: Reflectors
+    solids: Solids
     curbs: np.ndarray
     curb_height: float
     bounds: np.ndarray
@@ -319,8 +346,10 @@ class Scene:
         """(n_objects,) index of each object's kind in :data:`OBJECT_KINDS`."""
         return np.array([OBJECT_KINDS.index(o.kind) for o in self.objects], dtype=np.int32)
 
-    def mesh(self) -> trimesh.Trimesh:
+    def mesh(self) -> "trimesh.Trimesh":
         """The whole scene as one trimesh (no processing, ids aligned with ``faces``)."""
+        import trimesh
+
         return trimesh.Trimesh(self.vertices, self.faces, process=False)
 
 
@@ -499,6 +528,8 @@ def _build_object(b: _Builder, obj: ObjectSpec, scene_dir: Path, index: int) -> 
     if not path.is_absolute():
         path = scene_dir / path
     where = f"{b.source}: field 'objects[{index}].path'"
+    import trimesh
+
     if not path.exists():
         raise ConfigError(f"{where}: mesh file {path} not found")
     try:
@@ -517,8 +548,10 @@ def _build_object(b: _Builder, obj: ObjectSpec, scene_dir: Path, index: int) -> 
     _mesh_reflectors(b, oid, mesh)
 
 
-def _mesh_reflectors(b: _Builder, oid: int, mesh: trimesh.Trimesh) -> None:
+def _mesh_reflectors(b: _Builder, oid: int, mesh: "trimesh.Trimesh") -> None:
     """Vertical planar facets of a mesh become reflectors; a convex prism also clips others."""
+    from scipy.spatial import ConvexHull
+
     normals = mesh.face_normals
     groups = [list(g) for g in mesh.facets]
     grouped = set(i for g in groups for i in g)
@@ -566,10 +599,15 @@ def _visible_parts(faces: list[tuple], prisms: list[_Prism], eps: float = 1e-9) 
     A face lying on a prism's boundary with the same outward normal (two objects sharing a face
     plane) is kept once, by the object with the lower id.
     """
+    box_lo = np.array([p.footprint.min(axis=0) for p in prisms]).reshape(-1, 2) - eps
+    box_hi = np.array([p.footprint.max(axis=0) for p in prisms]).reshape(-1, 2) + eps
     out = []
     for oid, p, q, n, z0, z1 in faces:
         intervals = [(0.0, 1.0)]
-        for prism in prisms:
+        # only prisms whose bounding boxes touch the face's can clip it
+        near = np.all((box_lo <= np.maximum(p, q)) & (box_hi >= np.minimum(p, q)), axis=1)
+        for i in np.nonzero(near)[0]:
+            prism = prisms[i]
             if prism.z0 > z0 + eps or prism.z1 < z1 - eps:
                 continue
             if prism.object_id == oid:
@@ -611,6 +649,18 @@ def _subtract(intervals: list[tuple[float, float]], cut: tuple[float, float]) ->
     return out
 
 
+def _solids(prisms: list[_Prism]) -> Solids:
+    """Every footprint edge of every prism, with the prism's vertical extent."""
+    polys = [p.footprint for p in prisms]
+    count = [len(f) for f in polys]
+    return Solids(
+        a=np.concatenate(polys + [np.zeros((0, 2))]),
+        b=np.concatenate([np.roll(f, -1, axis=0) for f in polys] + [np.zeros((0, 2))]),
+        zmin=np.repeat([p.z0 for p in prisms], count).astype(np.float64),
+        zmax=np.repeat([p.z1 for p in prisms], count).astype(np.float64),
+    )
+
+
 def build_scene(spec_: SceneSpec, source: str = "<scene>") -> Scene:
     """Build meshes, ids and reflectors from a validated :class:`SceneSpec`."""
     materials = {**BUILTIN_MATERIALS, **spec_.materials}
@@ -646,6 +696,7 @@ def build_scene(spec_: SceneSpec, source: str = "<scene>") -> Scene:
         object_id=np.array([f[0] for f in faces], dtype=np.int32),
         material_id=np.array([b.objects[f[0]].material_id for f in faces], dtype=np.int32),
     )
+    solids = _solids(b.prisms)
     face_object = np.concatenate(b.face_object)
     obj_material = np.array([o.material_id for o in b.objects], dtype=np.int32)
     params = np.array(
@@ -665,6 +716,7 @@ def build_scene(spec_: SceneSpec, source: str = "<scene>") -> Scene:
         material_specs=tuple(materials.values()),
         material_params=params,
         reflectors=refl,
+        solids=solids,
         curbs=np.array(b.curbs, dtype=np.float64).reshape(-1, 2, 2),
         curb_height=curb_height,
         bounds=bounds,
