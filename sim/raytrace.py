@@ -2,11 +2,12 @@
 
 The scene's reflecting faces are vertical planes, so every specular path is found exactly by the
 image-source method in the horizontal plane (heights follow linearly along the unfolded path).
-Candidate reflector sequences are enumerated once per origin and pruned by facing tests; each
-(target, sequence) pair is back-traced in bulk with numpy, and every leg of every surviving path
-is checked for visibility with Embree in one call per occluder scene. Radar returns chain an
-outbound path, one diffuse scatterer (pedestrian part, wall patch, ground clutter) and a return
-path; pure specular loops from the radar back to itself are returns too.
+Beam tracing (:mod:`sim.beams`) yields the reflector sequences that can be seen from the origin,
+each with the windows through which it is seen; each target inside a beam is back-traced in bulk
+with numpy, and every leg of every surviving path is checked for visibility with Embree in one
+call per occluder scene. Radar returns chain an outbound path, one diffuse scatterer (pedestrian
+part, wall patch, ground clutter) and a return path; pure specular loops from the radar back to
+itself are returns too.
 
 Frames: world, metres, seconds. Each return keeps its provenance (the ordered interactions from
 the transmitter to the receiver) and its class label is derived from it (:func:`label_from_chain`).
@@ -22,7 +23,8 @@ import numpy as np
 from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
-from .geometry import crosses_any, mirror
+from .beams import Beams, Blockers, Mirrors, Targets, beam_members, trace_beams
+from .geometry import cross2, crosses_any
 from .scene import Reflectors, Scene
 
 __all__ = [
@@ -65,22 +67,35 @@ class Label(IntEnum):
 LABEL_NAMES = ("none", "1st bounce", "2nd bounce", "3rd bounce", "1st bounce surface", "3rd bounce surface")
 
 
+def _rows(a: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``a[index]`` along the first axis (integer or boolean index); numpy's ``take`` copies rows
+    of 2-D arrays many times faster than fancy indexing."""
+    index = np.asarray(index)
+    return np.take(a, np.flatnonzero(index) if index.dtype == bool else index, axis=0)
+
+
+# label by kind (rows: Kind, then any other kind) and order (columns 0 .. 4, 4 meaning > 3)
+_LABELS = np.array(
+    [
+        [Label.NONE, Label.FIRST, Label.SECOND, Label.THIRD, Label.NONE],
+        [Label.NONE, Label.FIRST_SURFACE, Label.NONE, Label.THIRD_SURFACE, Label.NONE],
+        [Label.NONE] * 5,
+        [Label.NONE, Label.FIRST_SURFACE, Label.NONE, Label.THIRD_SURFACE, Label.NONE],
+        [Label.NONE] * 5,
+    ],
+    dtype=np.int8,
+)
+
+
 def label_from_chain(order: np.ndarray, kind: np.ndarray) -> np.ndarray:
     """Class id from the number of interactions and the scatterer kind, broadcast.
 
     Pedestrian chains of order 1-3 are bounces 1-3; static chains of order 1 are 1st-bounce
     surface, order 3 3rd-bounce surface; static order 2, ground clutter and order > 3 are none.
     """
-    order = np.asarray(order)
+    order = np.clip(np.asarray(order), 0, 4)
     kind = np.asarray(kind)
-    ped = np.where((order >= 1) & (order <= 3), order, Label.NONE)
-    static = np.select([order == 1, order == 3], [Label.FIRST_SURFACE, Label.THIRD_SURFACE], Label.NONE)
-    out = np.where(kind == Kind.PEDESTRIAN, ped, np.where((kind == Kind.SURFACE) | (kind == Kind.LOOP), static, Label.NONE))
-    return out.astype(np.int8)
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return _LABELS[np.where((kind >= 0) & (kind < len(Kind)), kind, len(Kind)), order]
 
 
 def is_nlos(origin_xy: np.ndarray, targets_xy: np.ndarray, reflectors: Reflectors) -> np.ndarray:
@@ -92,6 +107,29 @@ def is_nlos(origin_xy: np.ndarray, targets_xy: np.ndarray, reflectors: Reflector
     targets_xy = np.asarray(targets_xy, dtype=np.float64).reshape(-1, 2)
     starts = np.broadcast_to(np.asarray(origin_xy, dtype=np.float64)[:2], targets_xy.shape)
     return crosses_any(starts, targets_xy, reflectors.p0, reflectors.p1)
+
+
+def segment_rays(start: np.ndarray, end: np.ndarray, clear_end: np.ndarray | float = 0.0):
+    """Embree rays (float32) testing segments ``start -> end`` (k, 3) for obstruction.
+
+    The first and last ``_EPS`` metres, plus ``clear_end`` (k,) metres at the end, are not tested,
+    so legs that start or end on a surface do not hit it. Returns origins (k, 3), unit directions
+    (k, 3), distances (k,) and (k,) bool: whether anything is left to test.
+    """
+    d = end - start
+    length = np.linalg.norm(d, axis=1)
+    unit = d / np.maximum(length, 1e-12)[:, None]
+    tfar = length - 2 * _EPS - clear_end
+    origin = np.empty(d.shape, dtype=np.float32)
+    np.add(start, _EPS * unit, out=origin, casting="same_kind")
+    return origin, unit.astype(np.float32), np.maximum(tfar, 0.0).astype(np.float32), tfar > 0
+
+
+def _dot3(a: np.ndarray, b) -> np.ndarray:
+    """Row-wise dot products of (k, 3) vectors with ``b`` ((k, 3), (3,) or a triple of columns or
+    scalars), summed from zero left to right as ``np.sum(a * b, axis=1)`` does."""
+    b = b.T if isinstance(b, np.ndarray) else b
+    return 0.0 + a[:, 0] * b[0] + a[:, 1] * b[1] + a[:, 2] * b[2]
 
 
 class Occluder:
@@ -107,26 +145,18 @@ class Occluder:
                 indices=np.ascontiguousarray(faces, dtype=np.int32),
             )
 
-    def blocked(self, start: np.ndarray, end: np.ndarray, clear_end: np.ndarray | float = 0.0) -> np.ndarray:
-        """Whether each segment ``start -> end`` (k, 3) hits a triangle.
+    def occluded(self, origin: np.ndarray, unit: np.ndarray, tfar: np.ndarray) -> np.ndarray:
+        """Whether each float32 ray of :func:`segment_rays` hits a triangle within ``tfar``."""
+        if self.n_triangles == 0 or len(origin) == 0:
+            return np.zeros(len(origin), dtype=bool)
+        return self._scene.run(origin, unit, dists=tfar, query="OCCLUDED") != -1
 
-        The first and last ``_EPS`` metres, plus ``clear_end`` (k,) metres at the end, are not
-        tested, so legs that start or end on a surface do not hit it.
-        """
+    def blocked(self, start: np.ndarray, end: np.ndarray, clear_end: np.ndarray | float = 0.0) -> np.ndarray:
+        """Whether each segment ``start -> end`` (k, 3) hits a triangle (see :func:`segment_rays`)."""
         if self.n_triangles == 0 or len(start) == 0:
             return np.zeros(len(start), dtype=bool)
-        d = end - start
-        length = np.linalg.norm(d, axis=1)
-        unit = d / np.maximum(length, 1e-12)[:, None]
-        tfar = length - 2 * _EPS - clear_end
-        origin = start + _EPS * unit
-        hit = self._scene.run(
-            np.ascontiguousarray(origin, dtype=np.float32),
-            np.ascontiguousarray(unit, dtype=np.float32),
-            dists=np.ascontiguousarray(np.maximum(tfar, 0.0), dtype=np.float32),
-            query="OCCLUDED",
-        )
-        return (hit != -1) & (tfar > 0)
+        origin, unit, tfar, test = segment_rays(start, end, clear_end)
+        return self.occluded(origin, unit, tfar) & test
 
     def first_hit(self, origin: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Distance (k,) to the first hit (inf for none) and the triangle index (k,) (-1 none)."""
@@ -172,17 +202,8 @@ class SpecularPaths:
         return len(self.target)
 
     def take(self, index: np.ndarray) -> "SpecularPaths":
-        return SpecularPaths(
-            target=self.target[index],
-            n_reflections=self.n_reflections[index],
-            reflector=self.reflector[index],
-            points=self.points[index],
-            length=self.length[index],
-            depart=self.depart[index],
-            arrive=self.arrive[index],
-            gain=self.gain[index],
-            rays=self.rays,
-        )
+        names = [f for f in SpecularPaths.__dataclass_fields__ if f != "rays"]
+        return SpecularPaths(**{f: _rows(getattr(self, f), index) for f in names}, rays=self.rays)
 
 
 @dataclass(frozen=True)
@@ -225,7 +246,7 @@ class Scatterers:
         return Scatterers(**{f: np.concatenate([getattr(s, f) for s in items]) for f in fields})
 
     def take(self, index: np.ndarray) -> "Scatterers":
-        return Scatterers(**{f: getattr(self, f)[index] for f in Scatterers.__dataclass_fields__})
+        return Scatterers(**{f: _rows(getattr(self, f), index) for f in Scatterers.__dataclass_fields__})
 
 
 @dataclass(frozen=True)
@@ -278,15 +299,53 @@ class Returns:
 
     def take(self, index: np.ndarray) -> "Returns":
         names = [f for f in Returns.__dataclass_fields__ if f != "rays"]
-        return Returns(**{f: getattr(self, f)[index] for f in names}, rays=self.rays)
+        return Returns(**{f: _rows(getattr(self, f), index) for f in names}, rays=self.rays)
 
 
 @dataclass(frozen=True)
-class _Sequences:
-    """Reflector sequences of one length with the origin's successive images."""
+class _Legs:
+    """Candidate paths of one order m (p of them) with their m + 1 legs.
 
-    reflector: np.ndarray  # (S, m)
-    image: np.ndarray  # (S, m, 2): image after each reflection
+    ``nodes``: x, y, z columns (p, m + 2) from the origin to the target; ``delta``: the legs'
+    vectors as columns (p, m + 1); ``length``, ``clear``: (p, m + 1) metres.
+    """
+
+    target: np.ndarray
+    reflector: np.ndarray
+    points: np.ndarray
+    nodes: list
+    delta: tuple
+    length: np.ndarray
+    clear: np.ndarray
+
+    @property
+    def order(self) -> int:
+        return self.reflector.shape[1]
+
+    def rays(self):
+        """Embree rays of every leg (as :func:`segment_rays`), path-major."""
+        n = self.length.size
+        length = self.length.ravel()
+        scale = 1.0 / np.maximum(length, 1e-12)
+        origin, unit = np.empty((n, 3), dtype=np.float32), np.empty((n, 3), dtype=np.float32)
+        for k in range(3):
+            u = self.delta[k].ravel() * scale
+            unit[:, k] = u
+            origin[:, k] = self.nodes[k][:, :-1].ravel() + _EPS * u
+        tfar = length - 2 * _EPS - self.clear.ravel()
+        return origin, unit, np.maximum(tfar, 0.0).astype(np.float32), tfar > 0
+
+    def unit(self, index: np.ndarray, leg: int) -> np.ndarray:
+        """(k, 3) unit vectors of one leg of the paths ``index``."""
+        return np.column_stack([d[index, leg] for d in self.delta]) / self.length[index, leg : leg + 1]
+
+    def padded(self, index: np.ndarray, R: int) -> tuple[np.ndarray, np.ndarray]:
+        """Reflector ids (k, R) and points (k, R, 3) of the paths ``index``, -1 / nan padded."""
+        refl = np.full((len(index), R), -1, dtype=np.int64)
+        refl[:, : self.order] = np.take(self.reflector, index, axis=0)
+        pts = np.full((len(index), R, 3), np.nan)
+        pts[:, : self.order] = np.take(self.points, index, axis=0)
+        return refl, pts
 
 
 class Tracer:
@@ -296,45 +355,24 @@ class Tracer:
         self.scene = scene
         self.reflectors = scene.reflectors
         self.static = Occluder(scene.vertices, scene.faces)
+        self.mirrors = Mirrors.of(scene.reflectors)
+        self.blockers = Blockers(scene.solids)
+        self._gain = scene.material_params[scene.reflectors.material_id, 0]
         r = scene.reflectors
-        self._tangent = (r.p1 - r.p0) / np.maximum(r.length, 1e-12)[:, None]
-        self._offset = np.sum(r.p0 * r.normal, axis=1)
-        self._gain = scene.material_params[r.material_id, 0]
+        self._p1x, self._p1y = np.ascontiguousarray(r.p1[:, 0]), np.ascontiguousarray(r.p1[:, 1])
+        self._zmin, self._zmax = r.zmin, r.zmax
 
     # --- one-way paths ---------------------------------------------------------------------
 
-    def sequences(self, origin_xy: np.ndarray, max_reflections: int) -> list[_Sequences]:
-        """Reflector sequences that can carry a path from ``origin_xy``, by length 1..max.
-
-        Pruned by facing: each image lies in front of the next reflector, and the next
-        reflector lies at least partly in front of the previous one.
-        """
-        r = self.reflectors
-        n = len(r)
-        out = []
-        if n == 0 or max_reflections < 1:
-            return out
-        side_of = r.p0 @ r.normal.T - self._offset[None]  # (n, n): p0 of row vs plane of column
-        side_of1 = r.p1 @ r.normal.T - self._offset[None]
-        ahead = (side_of > 1e-9) | (side_of1 > 1e-9)  # reflector i partly in front of j
-        front = (origin_xy @ r.normal.T - self._offset) > 1e-9
-        seq = np.nonzero(front)[0][:, None]
-        img = mirror(origin_xy[None], r.p0[seq[:, 0]], r.normal[seq[:, 0]])[:, None]
-        out.append(_Sequences(seq, img))
-        for _ in range(1, max_reflections):
-            last = seq[:, -1]
-            img_last = img[:, -1]
-            # (S, n): the previous image in front of candidate k, k in front of the last reflector
-            img_front = img_last @ r.normal.T - self._offset[None] > 1e-9
-            ok = img_front & ahead.T[last] & (np.arange(n)[None] != last[:, None])
-            si, k = np.nonzero(ok)
-            new_img = mirror(img_last[si], r.p0[k], r.normal[k])
-            seq = np.concatenate([seq[si], k[:, None]], axis=1)
-            img = np.concatenate([img[si], new_img[:, None]], axis=1)
-            out.append(_Sequences(seq, img))
-            if len(seq) == 0:
-                break
-        return out
+    def beams(
+        self, origin: np.ndarray, max_reflections: int, heights: tuple[float, float], max_length: float = np.inf, loops: bool = False
+    ) -> list[Beams]:
+        """The beams (:mod:`sim.beams`) of orders 1 .. ``max_reflections`` seen from ``origin`` (3,),
+        hidden by the solids that cover every height in ``heights`` (zlo, zhi), metres; ``loops``:
+        only for paths that come back to the origin."""
+        use = self.blockers.covering(*heights)
+        origin = np.asarray(origin, dtype=np.float64)[:2]
+        return trace_beams(origin, self.mirrors, self.blockers, use, max_reflections, max_length, origin if loops else None)
 
     def specular_paths(
         self,
@@ -356,114 +394,141 @@ class Tracer:
         """
         origin = np.asarray(origin, dtype=np.float64)
         targets = np.asarray(targets, dtype=np.float64).reshape(-1, 3)
+        max_length = np.broadcast_to(np.asarray(max_length, dtype=np.float64), (len(targets),))
+        z = np.append(targets[:, 2], origin[2])
+        reach = float(max_length.max(initial=0.0))
+        beams = self.beams(origin, max(max_reflections, 0), (z.min(), z.max()), reach)
+        return self._paths(origin, targets, max_reflections, beams, dynamic, clearance, max_length)
+
+    def _paths(self, origin, targets, max_reflections, beams, dynamic, clearance, max_length, facing=None) -> SpecularPaths:
+        """:meth:`specular_paths` through precomputed beams (computed for these heights or wider).
+
+        ``facing``: (t, 2) normals of surface targets, which only take paths arriving from their
+        front side (zero for targets lit from anywhere).
+        """
         nt = len(targets)
         clearance = np.zeros(nt) if clearance is None else np.asarray(clearance, dtype=np.float64)
         max_length = np.broadcast_to(np.asarray(max_length, dtype=np.float64), (nt,))
         R = max(max_reflections, 0)
-        r = self.reflectors
-        dz = targets[:, 2] - origin[2]
-
-        cand_t, cand_refl, cand_pts = [], [], []
-        # direct paths
+        tx, ty, tz = (np.ascontiguousarray(targets[:, k]) for k in range(3))
+        dz = tz - origin[2]
         direct_len = np.linalg.norm(targets - origin, axis=1)
-        keep = np.nonzero((direct_len <= max_length) & (direct_len > 1e-9))[0]
-        cand_t.append(keep)
-        cand_refl.append(np.full((len(keep), R), -1, dtype=np.int64))
-        cand_pts.append(np.full((len(keep), R, 3), np.nan))
+        hits = [np.flatnonzero((direct_len <= max_length) & (direct_len > 1e-9))]
+        chains = [(np.zeros((len(hits[0]), 0), dtype=np.int64), np.zeros((len(hits[0]), 0, 3)))]
+        grid = Targets(tx, ty)
+        for level in beams[:R]:
+            ti, refl, pts = self._back_trace(origin, grid, level, dz, max_length)
+            hits.append(ti)
+            chains.append((refl, pts))
+        parts = [self._legs(origin, (tx, ty, tz), ti, refl, pts, clearance, facing) for ti, (refl, pts) in zip(hits, chains)]
+        return self._visible(parts, R, dynamic)
 
-        for seqs in self.sequences(origin[:2], R):
-            m = seqs.reflector.shape[1]
-            last = seqs.reflector[:, -1]
-            img = seqs.image[:, -1]
-            # (t, S) tests linear in the target: in front of the last reflector and inside the
-            # wedge from the final image through that reflector's segment
-            xy = targets[:, :2]
-            front = xy @ r.normal[last].T - self._offset[last][None] > 1e-9
-            a, b = r.p0[last] - img, r.p1[last] - img
-            sign = np.sign(_cross(a, b))
-            side_a = (xy @ np.stack([-a[:, 1], a[:, 0]]) - _cross(a, img)[None]) * sign
-            side_b = (xy @ np.stack([b[:, 1], -b[:, 0]]) + _cross(b, img)[None]) * sign
-            ti, si = np.nonzero(front & (side_a >= -1e-9) & (side_b >= -1e-9))
-            diff = xy[ti] - img[si]
-            l2d_pair = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-            near = np.sqrt(l2d_pair**2 + dz[ti] ** 2) <= max_length[ti]
-            ti, si, l2d_pair = ti[near], si[near], l2d_pair[near]
-            if len(ti) == 0:
-                continue
-            x = targets[ti, :2]
-            pts = np.full((len(ti), R, 3), np.nan)
-            ok = np.ones(len(ti), dtype=bool)
-            for k in range(m - 1, -1, -1):
-                refl = seqs.reflector[si, k]
-                img = seqs.image[si, k]
-                n_k, off_k = r.normal[refl], self._offset[refl]
-                d_x = np.einsum("ij,ij->i", x, n_k) - off_k
-                d_i = np.einsum("ij,ij->i", img, n_k) - off_k
-                ok &= d_x > 1e-9
-                lam = d_i / np.where(ok, d_i - d_x, 1.0)
-                q = img + lam[:, None] * (x - img)
-                u = np.einsum("ij,ij->i", q - r.p0[refl], self._tangent[refl])
-                ok &= (u >= -1e-9) & (u <= r.length[refl] + 1e-9)
-                # height along the unfolded path: origin-to-q distance equals |image - q|
-                frac = np.hypot(q[:, 0] - img[:, 0], q[:, 1] - img[:, 1]) / np.maximum(l2d_pair, 1e-12)
-                z = origin[2] + frac * dz[ti]
-                ok &= (z >= r.zmin[refl] - 1e-9) & (z <= r.zmax[refl] + 1e-9)
-                pts[:, k, :2] = q
-                pts[:, k, 2] = z
-                x = q
-            keep = np.nonzero(ok)[0]
-            refl = np.full((len(keep), R), -1, dtype=np.int64)
-            refl[:, :m] = seqs.reflector[si[keep]]
-            cand_t.append(ti[keep])
-            cand_refl.append(refl)
-            cand_pts.append(pts[keep])
+    def _back_trace(self, origin, targets: Targets, level: Beams, dz, max_length):
+        """Reflection points of every (target, sequence) of one order whose target lies in one of
+        the sequence's beams: targets (p,), reflectors (p, m), points (p, m, 3), target-major."""
+        m = level.reflector.shape[1]
+        r = self.mirrors
+        ti, bi = beam_members(r, level, targets)
+        # one candidate per (target, sequence), in target-major lexicographic order
+        key = ti * level.n_sequences + level.sequence[bi]
+        order = np.argsort(key, kind="stable")
+        key = key[order]
+        first = np.ones(len(key), dtype=bool)
+        first[1:] = key[1:] != key[:-1]
+        order = order[first]
+        ti, bi = ti[order], bi[order]
+        # inside the wedge from the final image through the whole last reflector, whose tolerance
+        # (a cross product) the beams' tests are looser than
+        xx, xy = targets.x[ti], targets.y[ti]
+        images = level.image[:, :, 0], level.image[:, :, 1]
+        ix, iy = images[0][bi, m - 1], images[1][bi, m - 1]
+        last = level.reflector[bi, m - 1]
+        ax_, ay_ = r.px[last] - ix, r.py[last] - iy
+        bx_, by_ = self._p1x[last] - ix, self._p1y[last] - iy
+        sign = np.sign(ax_ * by_ - ay_ * bx_)
+        side_a = (xy * ax_ - xx * ay_ - (ax_ * iy - ay_ * ix)) * sign
+        side_b = (xx * by_ - xy * bx_ + (bx_ * iy - by_ * ix)) * sign
+        dx, dy = xx - ix, xy - iy
+        l2d_pair = np.sqrt(dx * dx + dy * dy)
+        dzt = dz[ti]
+        keep = np.flatnonzero((side_a >= -1e-9) & (side_b >= -1e-9) & (np.sqrt(l2d_pair**2 + dzt**2) <= max_length[ti]))
+        ti, bi, l2d_pair, dzt, xx, xy = ti[keep], bi[keep], l2d_pair[keep], dzt[keep], xx[keep], xy[keep]
+        pts = np.empty((len(ti), m, 3))
+        ok = np.ones(len(ti), dtype=bool)
+        for k in range(m - 1, -1, -1):
+            refl = level.reflector[bi, k]
+            ix, iy = images[0][bi, k], images[1][bi, k]
+            n_x, n_y, off_k = r.nx[refl], r.ny[refl], r.offset[refl]
+            d_x = (xx * n_x + xy * n_y) - off_k
+            d_i = (ix * n_x + iy * n_y) - off_k
+            ok &= d_x > 1e-9
+            lam = d_i / np.where(ok, d_i - d_x, 1.0)
+            qx, qy = ix + lam * (xx - ix), iy + lam * (xy - iy)
+            u = (qx - r.px[refl]) * r.tx[refl] + (qy - r.py[refl]) * r.ty[refl]
+            ok &= (u >= -1e-9) & (u <= r.length[refl] + 1e-9)
+            # height along the unfolded path: origin-to-q distance equals |image - q|
+            frac = np.hypot(qx - ix, qy - iy) / np.maximum(l2d_pair, 1e-12)
+            zq = origin[2] + frac * dzt
+            ok &= (zq >= self._zmin[refl] - 1e-9) & (zq <= self._zmax[refl] + 1e-9)
+            pts[:, k, 0] = qx
+            pts[:, k, 1] = qy
+            pts[:, k, 2] = zq
+            xx, xy = qx, qy
+        keep = np.flatnonzero(ok)
+        return ti[keep], np.take(level.reflector, bi[keep], axis=0), np.take(pts, keep, axis=0)
 
-        tgt = np.concatenate(cand_t)
-        refl = np.concatenate(cand_refl)
-        pts = np.concatenate(cand_pts)
-        return self._visible(origin, targets, tgt, refl, pts, clearance, dynamic)
+    def _legs(self, origin, targets, ti, refl, pts, clearance, facing) -> _Legs:
+        """The legs of candidate paths of one order (targets ``ti``, reflectors, points), without
+        those arriving at the back of a surface target."""
+        p, m = refl.shape
+        # nodes of each path: origin, reflection points, target; one column per coordinate (p x m + 2)
+        nodes = [np.empty((p, m + 2)) for _ in range(3)]
+        for k in range(3):
+            nodes[k][:, 0] = origin[k]
+            nodes[k][:, 1 : m + 1] = pts[:, :, k]
+            nodes[k][:, m + 1] = targets[k][ti]
+        dx, dy, dz = (c[:, 1:] - c[:, :-1] for c in nodes)
+        length = np.sqrt(dx * dx + dy * dy + dz * dz)  # p x m + 1
+        if facing is not None:
+            # a patch is only lit (and only radiates) on its front side
+            ux, uy = dx[:, m] / length[:, m], dy[:, m] / length[:, m]
+            fx, fy = facing[ti, 0], facing[ti, 1]
+            lit = np.flatnonzero(((fx == 0) & (fy == 0)) | (ux * fx + uy * fy < -1e-9))
+            ti, refl, pts, dx, dy, dz, length = ti[lit], refl[lit], pts[lit], dx[lit], dy[lit], dz[lit], length[lit]
+            nodes = [c[lit] for c in nodes]
+        clear = np.zeros(length.shape)
+        clear[:, m] = clearance[ti]
+        return _Legs(ti, refl, pts, nodes, (dx, dy, dz), length, clear)
 
-    def _visible(self, origin, targets, tgt, refl, pts, clearance, dynamic) -> SpecularPaths:
-        """Keep the candidate paths whose every leg is unobstructed; fill in their geometry."""
-        p, R = refl.shape
-        nref = np.sum(refl >= 0, axis=1)
-        # chain of nodes per path: origin, reflection points, target (p, R + 2, 3)
-        nodes = np.empty((p, R + 2, 3))
-        nodes[:, 0] = origin
-        nodes[:, 1 : R + 1] = pts
-        nodes[np.arange(p), nref + 1] = targets[tgt]
-        leg_path, leg_k = np.nonzero(np.arange(R + 1)[None] <= nref[:, None])
-        a = nodes[leg_path, leg_k]
-        b = nodes[leg_path, leg_k + 1]
-        is_last = leg_k == nref[leg_path]
-        clear = np.where(is_last, clearance[tgt[leg_path]], 0.0)
-        blocked = self.static.blocked(a, b, clear)
-        if dynamic is not None:
-            blocked |= dynamic.blocked(a, b, clear)
-        bad = np.zeros(p, dtype=bool)
-        np.logical_or.at(bad, leg_path, blocked)
-        good = ~bad
-        leg_vec = b - a
-        leg_len = np.linalg.norm(leg_vec, axis=1)
-        length = np.zeros(p)
-        np.add.at(length, leg_path, leg_len)
-        first = leg_k == 0
-        depart = np.zeros((p, 3))
-        arrive = np.zeros((p, 3))
-        depart[leg_path[first]] = leg_vec[first] / leg_len[first, None]
-        arrive[leg_path[is_last]] = leg_vec[is_last] / leg_len[is_last, None]
-        gain = np.prod(np.where(refl >= 0, self._gain[np.maximum(refl, 0)], 1.0), axis=1)
-        idx = np.nonzero(good)[0]
+    def _visible(self, parts: list[_Legs], R: int, dynamic: Occluder | None) -> SpecularPaths:
+        """Keep the candidate paths (one :class:`_Legs` per order) whose every leg is unobstructed."""
+        rays = 0
+        good = []
+        for legs in parts:
+            rays_o, rays_u, rays_t, test = legs.rays()
+            p, k = legs.length.shape
+            bad = (self.static.occluded(rays_o, rays_u, rays_t) & test).reshape(p, k).any(axis=1)
+            rays += len(rays_o)
+            if dynamic is not None and dynamic.n_triangles:
+                # only legs of paths the static scene leaves open need the bodies
+                rest = np.flatnonzero(np.repeat(~bad, k))
+                hit = dynamic.occluded(rays_o[rest], rays_u[rest], rays_t[rest]) & test[rest]
+                bad[~bad] = hit.reshape(-1, k).any(axis=1)
+                rays += len(rest)
+            good.append(np.flatnonzero(~bad))
+        target = np.concatenate([q.target[g] for q, g in zip(parts, good)])
+        reflector = np.concatenate([q.padded(g, R)[0] for q, g in zip(parts, good)])
+        gain = np.prod(np.where(reflector >= 0, self._gain[np.maximum(reflector, 0)], 1.0), axis=1)
         return SpecularPaths(
-            target=tgt[idx],
-            n_reflections=nref[idx],
-            reflector=refl[idx],
-            points=pts[idx],
-            length=length[idx],
-            depart=depart[idx],
-            arrive=arrive[idx],
-            gain=gain[idx],
-            rays=len(a) * (2 if dynamic is not None else 1),
+            target=target,
+            n_reflections=np.concatenate([np.full(len(g), q.order) for q, g in zip(parts, good)]),
+            reflector=reflector,
+            points=np.concatenate([q.padded(g, R)[1] for q, g in zip(parts, good)]),
+            length=np.concatenate([np.sum(q.length[g], axis=1) for q, g in zip(parts, good)]),
+            depart=np.concatenate([q.unit(g, 0) for q, g in zip(parts, good)]),
+            arrive=np.concatenate([q.unit(g, q.order) for q, g in zip(parts, good)]),
+            gain=gain,
+            rays=rays,
         )
 
     # --- radar returns -----------------------------------------------------------------------
@@ -491,29 +556,21 @@ class Tracer:
         # weak order-4 ghosts at a high cost
         one_way = min(max(max_order - 1, 0), 2)
         dist = np.linalg.norm(scatterers.position - radar, axis=1)
-        paths = self.specular_paths(
-            radar,
-            scatterers.position,
-            one_way,
-            dynamic=dynamic,
-            clearance=scatterers.clearance,
-            max_length=max_length - dist,
+        # the loops stay at the radar's height, where lower solids hide too
+        z = np.append(scatterers.position[:, 2], radar[2])
+        heights, loop_heights = (z.min(), z.max()), (radar[2], radar[2])
+        loop_beams = self.beams(radar, max_order, loop_heights, max_length, loops=True)
+        beams = self.beams(radar, one_way, heights, max_length)
+        paths = self._paths(
+            radar, scatterers.position, one_way, beams, dynamic, scatterers.clearance, max_length - dist, scatterers.normal
         )
-        surface = np.linalg.norm(scatterers.normal, axis=1) > 0
-        if len(paths):
-            # a patch is only lit (and only radiates) on its front side
-            n3 = np.column_stack([scatterers.normal, np.zeros(len(scatterers))])
-            facing = np.sum(paths.arrive * n3[paths.target], axis=1)
-            lit = ~surface[paths.target] | (facing < -1e-9)
-            paths = paths.take(np.nonzero(lit)[0])
         combos = self._combine(paths, scatterers, radar_velocity, max_order, max_length)
-        loops = self._loops(radar, radar_velocity, max_order, max_length, dynamic)
+        loops = self._loops(radar, radar_velocity, max_order, max_length, dynamic, loop_beams)
         return Returns.concat([combos, loops])
 
     def _combine(self, paths, sc: Scatterers, v_radar, max_order, max_length) -> Returns:
         """Pair outbound and return paths through the same scatterer."""
-        order_idx = np.argsort(paths.target, kind="stable")
-        paths = paths.take(order_idx)
+        paths = paths.take(np.argsort(paths.target, kind="stable"))
         counts = np.bincount(paths.target, minlength=len(sc))
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
         # every ordered pair (out, back) of paths to the same scatterer
@@ -523,71 +580,64 @@ class Tracer:
         back_i = starts[paths.target[out_i]] + within
         order = paths.n_reflections[out_i] + paths.n_reflections[back_i] + 1
         length = paths.length[out_i] + paths.length[back_i]
-        keep = np.nonzero((order <= max_order) & (length <= max_length))[0]
+        keep = np.flatnonzero((order <= max_order) & (length <= max_length))
         out_i, back_i, order, length = out_i[keep], back_i[keep], order[keep], length[keep]
         j = paths.target[out_i]
 
-        a_out, a_back = paths.arrive[out_i], paths.arrive[back_i]
-        v_sc = sc.velocity[j]
-        dldt = -np.sum((paths.depart[out_i] + paths.depart[back_i]) * v_radar, axis=1) + np.sum((a_out + a_back) * v_sc, axis=1)
+        d_out, d_back = _rows(paths.depart, out_i), _rows(paths.depart, back_i)
+        a_out, a_back = _rows(paths.arrive, out_i), _rows(paths.arrive, back_i)
+        v_sc = _rows(sc.velocity, j)
+        dldt = -_dot3(d_out + d_back, v_radar) + _dot3(a_out + a_back, v_sc)
 
         # diffuse pattern: wall patches by incidence/exit angles, bodies by bistatic angle beta
-        n3 = np.column_stack([sc.normal[j], np.zeros(len(j))])
-        cos_in = np.clip(-np.sum(a_out * n3, axis=1), 0.0, 1.0)
-        cos_out = np.clip(-np.sum(a_back * n3, axis=1), 0.0, 1.0)
+        normal = _rows(sc.normal, j)
+        n3 = (normal[:, 0], normal[:, 1], 0.0)
+        cos_in = np.clip(-_dot3(a_out, n3), 0.0, 1.0)
+        cos_out = np.clip(-_dot3(a_back, n3), 0.0, 1.0)
         lobe = (cos_in * cos_out) ** (sc.exponent[j] / 2)
-        bistatic = ((1.0 + np.sum(a_out * a_back, axis=1)) / 2) ** sc.bistatic[j]
+        bistatic = ((1.0 + _dot3(a_out, a_back)) / 2) ** sc.bistatic[j]
         rcs = sc.rcs[j] * lobe * bistatic
 
+        # each interaction from TX to RX as a row of one table: the out path's reflections, the
+        # scatterer, the back path's reflections in reverse, then padding
         R = paths.reflector.shape[1]
-        C = max(max_order, 1)
-        nr_out, nr_back = paths.n_reflections[out_i], paths.n_reflections[back_i]
-        chain_refl = np.full((len(j), C), -1, dtype=np.int64)
-        chain_obj = np.full((len(j), C), -1, dtype=np.int64)
-        chain_pt = np.full((len(j), C, 3), np.nan)
-        rows = np.arange(len(j))
-        refl_obj = self.reflectors.object_id
-        for k in range(R):
-            on = nr_out > k
-            chain_refl[rows[on], k] = paths.reflector[out_i[on], k]
-            chain_pt[rows[on], k] = paths.points[out_i[on], k]
-        chain_obj[rows, nr_out] = sc.object_id[j]
-        chain_pt[rows, nr_out] = sc.position[j]
-        for k in range(R):
-            on = nr_back > k
-            # the return path is traversed backwards: its reflection k sits after the scatterer
-            col = nr_out[on] + nr_back[on] - k
-            chain_refl[rows[on], col] = paths.reflector[back_i[on], k]
-            chain_pt[rows[on], col] = paths.points[back_i[on], k]
-        has_refl = chain_refl >= 0
-        chain_obj[has_refl] = refl_obj[chain_refl[has_refl]]
+        nr_out, nr_back = paths.n_reflections[out_i][:, None], paths.n_reflections[back_i][:, None]
+        col = np.arange(max(max_order, 1))[None]
+        scatterer_row, pad_row = len(paths) * R + j[:, None], len(paths) * R + len(sc)
+        back_row = back_i[:, None] * R + nr_out + nr_back - col
+        row = np.where(col < nr_out, out_i[:, None] * R + col, np.where(col == nr_out, scatterer_row, np.where(col <= nr_out + nr_back, back_row, pad_row)))
+        refl = paths.reflector.ravel()
+        chain_refl = np.concatenate([refl, np.full(len(sc) + 1, -1)])[row]
+        refl_obj = np.where(refl >= 0, self.reflectors.object_id[np.maximum(refl, 0)], -1)
+        chain_obj = np.concatenate([refl_obj, sc.object_id, [-1]])[row]
+        table = np.concatenate([paths.points.reshape(-1, 3), sc.position, np.full((1, 3), np.nan)])
         return Returns(
             scatterer=j,
             kind=sc.kind[j].astype(np.int8),
             order=order.astype(np.int8),
             label=label_from_chain(order, sc.kind[j]),
-            chain_object=chain_obj,
+            chain_object=chain_obj.astype(np.int64),
             chain_reflector=chain_refl,
-            chain_point=chain_pt,
+            chain_point=np.take(table, row, axis=0),
             length=length,
             range_rate=dldt / 2,
             out_length=paths.length[out_i],
             in_length=paths.length[back_i],
-            depart=paths.depart[out_i],
-            arrive=paths.depart[back_i],
+            depart=d_out,
+            arrive=d_back,
             rcs=rcs,
             gain=paths.gain[out_i] * paths.gain[back_i],
             instance=sc.instance[j],
-            scatterer_position=sc.position[j],
+            scatterer_position=_rows(sc.position, j),
             rays=paths.rays,
         )
 
-    def _loops(self, radar, v_radar, max_order, max_length, dynamic) -> Returns:
+    def _loops(self, radar, v_radar, max_order, max_length, dynamic, beams) -> Returns:
         """Pure specular loops radar -> wall(s) -> radar (normal incidence and corners).
 
         Their RCS is that of the mirror image: a flat plane at range L/2 has RCS pi (L/2)^2.
         """
-        paths = self.specular_paths(radar, radar[None], max_order, dynamic=dynamic, max_length=max_length)
+        paths = self._paths(radar, radar[None], max_order, beams, dynamic, None, max_length)
         paths = paths.take(np.nonzero(paths.n_reflections > 0)[0])
         n = len(paths)
         C = max(max_order, 1)
