@@ -309,6 +309,62 @@ def _sorted(reflector, image, lo, hi) -> Beams:
     return Beams(reflector, image, lo[order], hi[order], np.cumsum(new) - 1)
 
 
+def _first_pairs(origin: np.ndarray, m: Mirrors):
+    """(parent, reflector, window reflector, apex x, apex y, lo, hi) of the reflectors facing the
+    origin: candidates for beams of order 1."""
+    j = np.flatnonzero(origin @ m.normal.T - m.offset > 1e-9)
+    k = len(j)
+    return np.zeros(k, dtype=np.int64), j, np.full(k, -1), np.full(k, origin[0]), np.full(k, origin[1]), np.full(k, -GROW), m.length[j] + GROW
+
+
+def _next_pairs(beams: Beams, m: Mirrors):
+    """Candidates for beams of the next order: the parts of reflectors inside each beam's cone
+    that face its image and lie partly in front of its reflector."""
+    last, img = beams.reflector[:, -1], beams.image[:, -1]
+    ok = (img @ m.normal.T - m.offset[None] > 1e-9) & m.ahead.T[last] & (np.arange(len(m))[None] != last[:, None])
+    parent, j = np.nonzero(ok)
+    r = last[parent]
+    ax, ay = img[parent, 0], img[parent, 1]
+    n0x, n0y, n1x, n1y = _cone(ax, ay, *m.at(r, beams.lo[parent]), *m.at(r, beams.hi[parent]))
+    qx, qy, tx, ty = m.px[j] - ax, m.py[j] - ay, m.tx[j], m.ty[j]
+    lo, hi = np.full(len(j), -GROW), m.length[j] + GROW
+    lo, hi = _keep_side(n0x * qx + n0y * qy + GROW, n0x * tx + n0y * ty, lo, hi)
+    lo, hi = _keep_side(n1x * qx + n1y * qy + GROW, n1x * tx + n1y * ty, lo, hi)
+    lo, hi = _keep_side(m.side(r, m.px[j], m.py[j]) + GROW, tx * m.nx[r] + ty * m.ny[r], lo, hi)
+    inside = np.flatnonzero(hi > lo)
+    return tuple(v[inside] for v in (parent, j, r, ax, ay, lo, hi))
+
+
+def _beams(m, blockers, use, pairs, prev: Beams | None, max_length, goal, last) -> Beams:
+    """The beams that the candidate pairs leave once solids have cast their shadows."""
+    parent, j, r, ax, ay, lo, hi = pairs
+    ix, iy = mirror(np.column_stack([ax, ay]), np.take(m.p0, j, axis=0), np.take(m.normal, j, axis=0)).T
+    if goal is not None and last:
+        # the goal seen from the new image must cross j inside the window
+        with np.errstate(divide="ignore", invalid="ignore"):
+            h_g, h_i = m.side(j, *goal), m.side(j, ix, iy)
+            lam = h_i / (h_i - h_g)
+        s = (ix + lam * (goal[0] - ix) - m.px[j]) * m.tx[j] + (iy + lam * (goal[1] - iy) - m.py[j]) * m.ty[j]
+        sees = np.flatnonzero((h_g > 0) & (s >= lo) & (s <= hi))
+        parent, j, r, ax, ay, lo, hi, ix, iy = (v[sees] for v in (parent, j, r, ax, ay, lo, hi, ix, iy))
+    owner, lo, hi = _visible(lo, hi, *_shadows(m, blockers, use, ax, ay, j, r, lo, hi))
+    parent, j, ix, iy = parent[owner], j[owner], ix[owner], iy[owner]
+    # unfolded distance from the new image to its window: every later leg only adds to it
+    w = (*m.at(j, lo), *m.at(j, hi))
+    least = _segment_distance(ix, iy, *w)
+    if goal is not None:
+        least = least + _segment_distance(goal[0], goal[1], *w)
+    near = np.flatnonzero(least <= max_length)
+    parent, j = parent[near], j[near]
+    image = np.column_stack([ix[near], iy[near]])[:, None]
+    if prev is not None:
+        reflector = np.concatenate([np.take(prev.reflector, parent, axis=0), j[:, None]], axis=1)
+        image = np.concatenate([np.take(prev.image, parent, axis=0), image], axis=1)
+    else:
+        reflector = j[:, None]
+    return _sorted(reflector, image, lo[near], hi[near])
+
+
 def trace_beams(
     origin: np.ndarray,
     m: Mirrors,
@@ -317,6 +373,7 @@ def trace_beams(
     max_order: int,
     max_length: float = np.inf,
     goal: np.ndarray | None = None,
+    start: Beams | None = None,
 ) -> list[Beams]:
     """The beams of orders 1 .. ``max_order`` seen from ``origin`` (2,).
 
@@ -325,65 +382,23 @@ def trace_beams(
         max_length: beams that only paths longer than this (m) could pass are dropped.
         goal: (2,) the one target every path ends at, if there is one (the radar's own loops):
             beams of ``max_order`` must contain it, and the way on from a window to it counts.
+        start: beams of some order k already traced from ``origin``: only orders k + 1 ..
+            ``max_order`` are traced, on from them.
     Returns:
-        One :class:`Beams` per order (fewer when an order has none).
+        One :class:`Beams` per order traced (fewer when an order has none).
     """
     origin = np.asarray(origin, dtype=np.float64)
     out: list[Beams] = []
-    if len(m) == 0 or max_order < 1:
+    first = 1 if start is None else start.reflector.shape[1] + 1
+    if len(m) == 0 or (start is not None and len(start) == 0):
         return out
-    n = len(m)
-    j = np.flatnonzero(origin @ m.normal.T - m.offset > 1e-9)
-    parent = np.zeros(len(j), dtype=np.int64)
-    ax, ay = np.full(len(j), origin[0]), np.full(len(j), origin[1])
-    r = np.full(len(j), -1)
-    lo, hi = np.full(len(j), -GROW), m.length[j] + GROW
-    prev_reflector, prev_image = np.zeros((1, 0), dtype=np.int64), np.zeros((1, 0, 2))
-    for order in range(1, max_order + 1):
-        ix, iy = mirror(np.column_stack([ax, ay]), np.take(m.p0, j, axis=0), np.take(m.normal, j, axis=0)).T
-        if goal is not None and order == max_order:
-            # the goal seen from the new image must cross j inside the window
-            with np.errstate(divide="ignore", invalid="ignore"):
-                h_g, h_i = m.side(j, *goal), m.side(j, ix, iy)
-                lam = h_i / (h_i - h_g)
-            s = (ix + lam * (goal[0] - ix) - m.px[j]) * m.tx[j] + (iy + lam * (goal[1] - iy) - m.py[j]) * m.ty[j]
-            sees = np.flatnonzero((h_g > 0) & (s >= lo) & (s <= hi))
-            parent, j, r, ax, ay, lo, hi, ix, iy = (v[sees] for v in (parent, j, r, ax, ay, lo, hi, ix, iy))
-        owner, lo, hi = _visible(lo, hi, *_shadows(m, blockers, use, ax, ay, j, r, lo, hi))
-        parent, j, ix, iy = parent[owner], j[owner], ix[owner], iy[owner]
-        # unfolded distance from the new image to its window: every later leg only adds to it
-        w = (*m.at(j, lo), *m.at(j, hi))
-        least = _segment_distance(ix, iy, *w)
-        if goal is not None:
-            least = least + _segment_distance(goal[0], goal[1], *w)
-        near = np.flatnonzero(least <= max_length)
-        parent, j = parent[near], j[near]
-        beams = _sorted(
-            np.concatenate([np.take(prev_reflector, parent, axis=0), j[:, None]], axis=1),
-            np.concatenate([np.take(prev_image, parent, axis=0), np.column_stack([ix[near], iy[near]])[:, None]], axis=1),
-            lo[near],
-            hi[near],
-        )
-        if len(beams) == 0:
+    prev = start
+    for order in range(first, max_order + 1):
+        pairs = _first_pairs(origin, m) if prev is None else _next_pairs(prev, m)
+        prev = _beams(m, blockers, use, pairs, prev, max_length, goal, order == max_order)
+        if len(prev) == 0:
             break
-        out.append(beams)
-        if order == max_order:
-            break
-        # next order: reflectors facing the image, partly in front of the last one, in its cone
-        last, img = beams.reflector[:, -1], beams.image[:, -1]
-        ok = (img @ m.normal.T - m.offset[None] > 1e-9) & m.ahead.T[last] & (np.arange(n)[None] != last[:, None])
-        parent, j = np.nonzero(ok)
-        r = last[parent]
-        ax, ay = img[parent, 0], img[parent, 1]
-        n0x, n0y, n1x, n1y = _cone(ax, ay, *m.at(r, beams.lo[parent]), *m.at(r, beams.hi[parent]))
-        qx, qy, tx, ty = m.px[j] - ax, m.py[j] - ay, m.tx[j], m.ty[j]
-        lo, hi = np.full(len(j), -GROW), m.length[j] + GROW
-        lo, hi = _keep_side(n0x * qx + n0y * qy + GROW, n0x * tx + n0y * ty, lo, hi)
-        lo, hi = _keep_side(n1x * qx + n1y * qy + GROW, n1x * tx + n1y * ty, lo, hi)
-        lo, hi = _keep_side(m.side(r, m.px[j], m.py[j]) + GROW, tx * m.nx[r] + ty * m.ny[r], lo, hi)
-        inside = np.flatnonzero(hi > lo)
-        parent, j, r, ax, ay, lo, hi = (v[inside] for v in (parent, j, r, ax, ay, lo, hi))
-        prev_reflector, prev_image = beams.reflector, beams.image
+        out.append(prev)
     return out
 
 

@@ -23,7 +23,7 @@ import numpy as np
 from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
-from .beams import Beams, Blockers, Mirrors, Targets, beam_members, trace_beams
+from .beams import GROW, Beams, Blockers, Mirrors, Targets, beam_members, trace_beams
 from .geometry import cross2, crosses_any
 from .scene import Reflectors, Scene
 
@@ -68,8 +68,10 @@ LABEL_NAMES = ("none", "1st bounce", "2nd bounce", "3rd bounce", "1st bounce sur
 
 
 def _rows(a: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """``a[index]`` along the first axis (integer or boolean index); numpy's ``take`` copies rows
-    of 2-D arrays many times faster than fancy indexing."""
+    """``a[index]`` along the first axis (a slice, integer or boolean index); numpy's ``take``
+    copies rows of 2-D arrays many times faster than fancy indexing."""
+    if isinstance(index, slice):
+        return a[index]
     index = np.asarray(index)
     return np.take(a, np.flatnonzero(index) if index.dtype == bool else index, axis=0)
 
@@ -364,15 +366,11 @@ class Tracer:
 
     # --- one-way paths ---------------------------------------------------------------------
 
-    def beams(
-        self, origin: np.ndarray, max_reflections: int, heights: tuple[float, float], max_length: float = np.inf, loops: bool = False
-    ) -> list[Beams]:
+    def beams(self, origin: np.ndarray, max_reflections: int, heights: tuple[float, float], max_length: float = np.inf) -> list[Beams]:
         """The beams (:mod:`sim.beams`) of orders 1 .. ``max_reflections`` seen from ``origin`` (3,),
-        hidden by the solids that cover every height in ``heights`` (zlo, zhi), metres; ``loops``:
-        only for paths that come back to the origin."""
+        hidden by the solids that cover every height in ``heights`` (zlo, zhi), metres."""
         use = self.blockers.covering(*heights)
-        origin = np.asarray(origin, dtype=np.float64)[:2]
-        return trace_beams(origin, self.mirrors, self.blockers, use, max_reflections, max_length, origin if loops else None)
+        return trace_beams(np.asarray(origin, dtype=np.float64)[:2], self.mirrors, self.blockers, use, max_reflections, max_length)
 
     def specular_paths(
         self,
@@ -398,37 +396,57 @@ class Tracer:
         z = np.append(targets[:, 2], origin[2])
         reach = float(max_length.max(initial=0.0))
         beams = self.beams(origin, max(max_reflections, 0), (z.min(), z.max()), reach)
-        return self._paths(origin, targets, max_reflections, beams, dynamic, clearance, max_length)
+        return self._paths(origin, targets, max(max_reflections, 0), [(b, None) for b in beams], dynamic, clearance, max_length)
 
-    def _paths(self, origin, targets, max_reflections, beams, dynamic, clearance, max_length, facing=None) -> SpecularPaths:
+    def _paths(self, origin, targets, R, orders, dynamic, clearance, max_length, facing=None) -> SpecularPaths:
         """:meth:`specular_paths` through precomputed beams (computed for these heights or wider).
 
-        ``facing``: (t, 2) normals of surface targets, which only take paths arriving from their
-        front side (zero for targets lit from anywhere).
+        Args:
+            R: reflections per path at most (the width of the result's reflector arrays).
+            orders: per order 1, 2, ...: its beams and the targets (indices) they serve, or None
+                for all.
+            facing: (t, 2) normals of surface targets, which only take paths arriving from their
+                front side (zero for targets lit from anywhere).
         """
         nt = len(targets)
         clearance = np.zeros(nt) if clearance is None else np.asarray(clearance, dtype=np.float64)
         max_length = np.broadcast_to(np.asarray(max_length, dtype=np.float64), (nt,))
-        R = max(max_reflections, 0)
         tx, ty, tz = (np.ascontiguousarray(targets[:, k]) for k in range(3))
         dz = tz - origin[2]
         direct_len = np.linalg.norm(targets - origin, axis=1)
-        hits = [np.flatnonzero((direct_len <= max_length) & (direct_len > 1e-9))]
-        chains = [(np.zeros((len(hits[0]), 0), dtype=np.int64), np.zeros((len(hits[0]), 0, 3)))]
-        grid = Targets(tx, ty)
-        for level in beams[:R]:
-            ti, refl, pts = self._back_trace(origin, grid, level, dz, max_length)
-            hits.append(ti)
-            chains.append((refl, pts))
-        parts = [self._legs(origin, (tx, ty, tz), ti, refl, pts, clearance, facing) for ti, (refl, pts) in zip(hits, chains)]
+        direct = np.flatnonzero((direct_len <= max_length) & (direct_len > 1e-9))
+        parts = [self._legs(origin, (tx, ty, tz), direct, np.zeros((len(direct), 0), dtype=np.int64), np.zeros((len(direct), 0, 3)), clearance, facing)]
+        grids = {None: Targets(tx, ty)}
+        for level, only in orders[:R]:
+            key = None if only is None else id(only)
+            if key not in grids:
+                grids[key] = Targets(tx[only], ty[only])
+            ti, refl, pts = self._back_trace(origin, (tx, ty), grids[key], only, level, dz, max_length, facing)
+            parts.append(self._legs(origin, (tx, ty, tz), ti, refl, pts, clearance, facing))
         return self._visible(parts, R, dynamic)
 
-    def _back_trace(self, origin, targets: Targets, level: Beams, dz, max_length):
+    def _back_trace(self, origin, coords, grid: Targets, only, level: Beams, dz, max_length, facing):
         """Reflection points of every (target, sequence) of one order whose target lies in one of
-        the sequence's beams: targets (p,), reflectors (p, m), points (p, m, 3), target-major."""
+        the sequence's beams: targets (p,), reflectors (p, m), points (p, m, 3), target-major.
+
+        ``coords``: the targets' x and y; ``grid``: those of them with indices ``only`` (None: all);
+        ``facing``: as for :meth:`_paths`.
+        """
         m = level.reflector.shape[1]
         r = self.mirrors
-        ti, bi = beam_members(r, level, targets)
+        ti, bi = beam_members(r, level, grid)
+        if only is not None:
+            ti = only[ti]
+        if facing is not None:
+            # a surface target is only lit from its front: some of the window must lie there
+            last = level.reflector[bi, m - 1]
+            fx, fy = facing[ti, 0], facing[ti, 1]
+            px, py = coords[0][ti], coords[1][ti]
+            w0x, w0y = r.at(last, level.lo[bi])
+            w1x, w1y = r.at(last, level.hi[bi])
+            front = ((w0x - px) * fx + (w0y - py) * fy > -GROW) | ((w1x - px) * fx + (w1y - py) * fy > -GROW)
+            keep = np.flatnonzero(front | ((fx == 0) & (fy == 0)))
+            ti, bi = ti[keep], bi[keep]
         # one candidate per (target, sequence), in target-major lexicographic order
         key = ti * level.n_sequences + level.sequence[bi]
         order = np.argsort(key, kind="stable")
@@ -439,7 +457,7 @@ class Tracer:
         ti, bi = ti[order], bi[order]
         # inside the wedge from the final image through the whole last reflector, whose tolerance
         # (a cross product) the beams' tests are looser than
-        xx, xy = targets.x[ti], targets.y[ti]
+        xx, xy = coords[0][ti], coords[1][ti]
         images = level.image[:, :, 0], level.image[:, :, 1]
         ix, iy = images[0][bi, m - 1], images[1][bi, m - 1]
         last = level.reflector[bi, m - 1]
@@ -501,21 +519,20 @@ class Tracer:
         return _Legs(ti, refl, pts, nodes, (dx, dy, dz), length, clear)
 
     def _visible(self, parts: list[_Legs], R: int, dynamic: Occluder | None) -> SpecularPaths:
-        """Keep the candidate paths (one :class:`_Legs` per order) whose every leg is unobstructed."""
-        rays = 0
-        good = []
-        for legs in parts:
-            rays_o, rays_u, rays_t, test = legs.rays()
-            p, k = legs.length.shape
-            bad = (self.static.occluded(rays_o, rays_u, rays_t) & test).reshape(p, k).any(axis=1)
-            rays += len(rays_o)
-            if dynamic is not None and dynamic.n_triangles:
-                # only legs of paths the static scene leaves open need the bodies
-                rest = np.flatnonzero(np.repeat(~bad, k))
-                hit = dynamic.occluded(rays_o[rest], rays_u[rest], rays_t[rest]) & test[rest]
-                bad[~bad] = hit.reshape(-1, k).any(axis=1)
-                rays += len(rest)
-            good.append(np.flatnonzero(~bad))
+        """Keep the candidate paths (one :class:`_Legs` per order) whose every leg is unobstructed;
+        every leg is tested in one Embree call per scene."""
+        rays = [q.rays() for q in parts]
+        legs = np.cumsum([0] + [len(r[0]) for r in rays])
+        origin, unit, tfar, test = (np.concatenate([r[k] for r in rays]) for k in range(4))
+        blocked = self.static.occluded(origin, unit, tfar) & test
+        n_rays = len(origin)
+        if dynamic is not None and dynamic.n_triangles:
+            # only legs of paths the static scene leaves open need the bodies
+            open_path = [~blocked[a:b].reshape(q.length.shape).any(axis=1) for q, a, b in zip(parts, legs[:-1], legs[1:])]
+            rest = np.flatnonzero(np.concatenate([np.repeat(o, q.order + 1) for q, o in zip(parts, open_path)]))
+            blocked[rest] = dynamic.occluded(origin[rest], unit[rest], tfar[rest]) & test[rest]
+            n_rays += len(rest)
+        good = [np.flatnonzero(~blocked[a:b].reshape(q.length.shape).any(axis=1)) for q, a, b in zip(parts, legs[:-1], legs[1:])]
         target = np.concatenate([q.target[g] for q, g in zip(parts, good)])
         reflector = np.concatenate([q.padded(g, R)[0] for q, g in zip(parts, good)])
         gain = np.prod(np.where(reflector >= 0, self._gain[np.maximum(reflector, 0)], 1.0), axis=1)
@@ -528,7 +545,7 @@ class Tracer:
             depart=np.concatenate([q.unit(g, 0) for q, g in zip(parts, good)]),
             arrive=np.concatenate([q.unit(g, q.order) for q, g in zip(parts, good)]),
             gain=gain,
-            rays=rays,
+            rays=n_rays,
         )
 
     # --- radar returns -----------------------------------------------------------------------
@@ -555,22 +572,38 @@ class Tracer:
         # two reflections each way reach every labelled class; longer one-way chains would only add
         # weak order-4 ghosts at a high cost
         one_way = min(max(max_order - 1, 0), 2)
+        n = len(scatterers)
+        # the radar is the last target: its loops are the paths that come back to it
+        targets = np.vstack([scatterers.position, radar])
+        z = targets[:, 2]
+        beams = self.beams(radar, one_way, (z.min(), z.max()), max_length)
+        orders = [(b, None) for b in beams]
+        if len(beams) == one_way and max_order > one_way:
+            # the loops stay at the radar's height, where lower solids hide too
+            use = self.blockers.covering(radar[2], radar[2])
+            start = beams[-1] if beams else None
+            loops = trace_beams(radar[:2], self.mirrors, self.blockers, use, max_order, max_length, radar[:2], start)
+            orders += [(b, np.array([n])) for b in loops]
         dist = np.linalg.norm(scatterers.position - radar, axis=1)
-        # the loops stay at the radar's height, where lower solids hide too
-        z = np.append(scatterers.position[:, 2], radar[2])
-        heights, loop_heights = (z.min(), z.max()), (radar[2], radar[2])
-        loop_beams = self.beams(radar, max_order, loop_heights, max_length, loops=True)
-        beams = self.beams(radar, one_way, heights, max_length)
         paths = self._paths(
-            radar, scatterers.position, one_way, beams, dynamic, scatterers.clearance, max_length - dist, scatterers.normal
+            radar,
+            targets,
+            max_order,
+            orders,
+            dynamic,
+            np.append(scatterers.clearance, 0.0),
+            np.append(max_length - dist, max_length),
+            np.vstack([scatterers.normal, np.zeros((1, 2))]),
         )
-        combos = self._combine(paths, scatterers, radar_velocity, max_order, max_length)
-        loops = self._loops(radar, radar_velocity, max_order, max_length, dynamic, loop_beams)
+        # by target, stable: the radar's own paths come last, in their order
+        paths = paths.take(np.argsort(paths.target, kind="stable"))
+        split = int(np.searchsorted(paths.target, n))
+        combos = self._combine(paths.take(slice(0, split)), scatterers, radar_velocity, max_order, max_length)
+        loops = self._loops(paths.take(slice(split, None)), radar_velocity, max_order)
         return Returns.concat([combos, loops])
 
     def _combine(self, paths, sc: Scatterers, v_radar, max_order, max_length) -> Returns:
-        """Pair outbound and return paths through the same scatterer."""
-        paths = paths.take(np.argsort(paths.target, kind="stable"))
+        """Pair outbound and return paths (sorted by scatterer) through the same scatterer."""
         counts = np.bincount(paths.target, minlength=len(sc))
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
         # every ordered pair (out, back) of paths to the same scatterer
@@ -632,13 +665,12 @@ class Tracer:
             rays=paths.rays,
         )
 
-    def _loops(self, radar, v_radar, max_order, max_length, dynamic, beams) -> Returns:
-        """Pure specular loops radar -> wall(s) -> radar (normal incidence and corners).
+    def _loops(self, paths, v_radar, max_order) -> Returns:
+        """Pure specular loops radar -> wall(s) -> radar (normal incidence and corners), from the
+        paths that lead back to the radar.
 
         Their RCS is that of the mirror image: a flat plane at range L/2 has RCS pi (L/2)^2.
         """
-        paths = self._paths(radar, radar[None], max_order, beams, dynamic, None, max_length)
-        paths = paths.take(np.nonzero(paths.n_reflections > 0)[0])
         n = len(paths)
         C = max(max_order, 1)
         chain_refl = np.full((n, C), -1, dtype=np.int64)
@@ -669,5 +701,4 @@ class Tracer:
             gain=paths.gain,
             instance=np.full(n, -1, dtype=np.int64),
             scatterer_position=np.full((n, 3), np.nan),
-            rays=paths.rays,
         )
