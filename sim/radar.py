@@ -171,14 +171,23 @@ class Detections:
         return len(self.points)
 
 
-def _spread(x: np.ndarray, window: str | None) -> tuple[np.ndarray, np.ndarray]:
-    """Bins (n, k) a return at fractional bin position ``x`` (bin b centred at b) lights, with
-    their power weights (n, k): the window's whole main lobe, or (``None``) the nearest only."""
+def _spread(x: np.ndarray, window: str | None, strong: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The bins a return at fractional bin position ``x`` (bin b centred at b) lights: (n, k) bins,
+    their power weights and which of them are the nearest (the largest weight).
+
+    A window lights its whole main lobe; ``None`` only the nearest bin. Only ``strong`` returns
+    need every bin: of the others only the two bins around ``x``, which hold the largest weight
+    (the main lobe falls monotonically), are evaluated; the rest get weight 0.
+    """
     if window is None:
-        return np.rint(x).astype(np.int64)[:, None], np.ones((len(x), 1))
+        return np.rint(x).astype(np.int64)[:, None], np.ones((len(x), 1)), np.ones((len(x), 1), dtype=bool)
     half = len(WINDOWS[window])
     bins = np.floor(x).astype(np.int64)[:, None] + np.arange(1 - half, half + 1)[None]
-    return bins, window_power(bins - x[:, None], window)
+    weight = np.zeros(bins.shape)
+    weight[:, half - 1 : half + 1] = window_power(bins[:, half - 1 : half + 1] - x[:, None], window)
+    rows = np.flatnonzero(strong)
+    weight[rows] = window_power(bins[rows] - x[rows, None], window)
+    return bins, weight, weight == weight.max(axis=1, keepdims=True)
 
 
 def _cfar(rd: np.ndarray, power: np.ndarray, nd: int, config: "RadarConfig") -> np.ndarray:
@@ -245,13 +254,14 @@ def detect(
     # each return lights its own range and Doppler bins and, through the windows' main lobes, the
     # neighbouring ones (CFAR without peak grouping); Doppler bins are centred on multiples of
     # the resolution, zero included, and wrap around
-    rbins, rw = _spread(rng_m[idx] / dr - 0.5, config.range_window if config.range_spread else None)
-    dbins, dw = _spread((doppler[idx] + config.max_doppler) / dv, config.doppler_window if config.doppler_spread else None)
+    # a neighbour too weak to be detected on its own adds nothing worth tracking: returns weaker
+    # than that (weights are at most 1, give or take rounding) only light their nearest bins
+    strong = snr[idx] * (1 + 1e-9) >= 0.1 * threshold
+    rbins, rw, r_near = _spread(rng_m[idx] / dr - 0.5, config.range_window if config.range_spread else None, strong)
+    dbins, dw, d_near = _spread((doppler[idx] + config.max_doppler) / dv, config.doppler_window if config.doppler_spread else None, strong)
     # returns x range bins x Doppler bins
     p_full = snr[idx][:, None, None] * rw[:, :, None] * dw[:, None, :]
-    nearest = (rw == rw.max(axis=1, keepdims=True))[:, :, None] & (dw == dw.max(axis=1, keepdims=True))[:, None, :]
-    # a neighbour too weak to be detected on its own adds nothing worth tracking
-    row, ci, cj = np.nonzero(nearest | (p_full >= 0.1 * threshold))
+    row, ci, cj = np.nonzero((r_near[:, :, None] & d_near[:, None, :]) | (p_full >= 0.1 * threshold))
     src = idx[row]
     rb = rbins[row, ci]
     db = np.mod(dbins[row, cj], nd)
@@ -259,13 +269,15 @@ def detect(
     na = int(math.ceil(2.0 / ds))
     ab = np.clip(np.floor((np.sin(az_rx[src]) + 1.0) / ds).astype(np.int64), 0, na - 1)
     key = (rb * nd + db) * na + ab
-    cells, inverse = np.unique(key, return_inverse=True)
+    # cells in key order; the strongest contributor of each comes first in its cell
+    order = np.lexsort((-p, key))
+    starts = np.flatnonzero(np.diff(key[order], prepend=-1))
+    cells = key[order[starts]]
     n_cells = len(cells)
+    inverse = np.empty(len(key), dtype=np.int64)
+    inverse[order] = np.repeat(np.arange(n_cells), np.diff(starts, append=len(key)))
     power = np.bincount(inverse, weights=p, minlength=n_cells)
-    # strongest contributor per cell: sort by (cell, -power) and take each cell's first row
-    order = np.lexsort((-p, inverse))
-    first = order[np.searchsorted(inverse[order], np.arange(n_cells))]
-    dom = src[first]
+    dom = src[order[starts]]
     # a neighbour bin reports the edge of its own bin nearest to the target
     r_in_bin = np.clip(rng_m[src], rb * dr, (rb + 1) * dr)
     v_centre = db * dv - config.max_doppler
