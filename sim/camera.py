@@ -22,7 +22,8 @@ from enum import IntEnum
 
 import numpy as np
 
-from .raytrace import Occluder
+from .geometry import rowdot
+from .raytrace import Occluder, segment_rays
 from .scene import TEXTURES, Scene
 from .schema import FieldError, spec
 
@@ -237,8 +238,20 @@ def nearest_hit(static: Occluder, dynamic: Occluder | None, origin: np.ndarray, 
 
 def _hash(i: np.ndarray, j: np.ndarray, salt: int) -> np.ndarray:
     """Deterministic uniform [0, 1) per integer cell ``(i, j)`` (murmur3's 64-bit finaliser)."""
-    h = np.asarray(i, dtype=np.int64).view(np.uint64) * np.uint64(0x9E3779B97F4A7C15)
-    h ^= np.asarray(j, dtype=np.int64).view(np.uint64) * np.uint64(0xD6E8FEB86659FD93) + np.uint64(salt)
+    return _mix(*_keys(i, j, salt))
+
+
+def _keys(i: np.ndarray, j: np.ndarray, salt: int) -> tuple[np.ndarray, np.ndarray]:
+    """The two integer keys :func:`_hash` mixes; moving one cell along i or j adds a constant."""
+    return (
+        np.asarray(i, dtype=np.int64).view(np.uint64) * np.uint64(0x9E3779B97F4A7C15),
+        np.asarray(j, dtype=np.int64).view(np.uint64) * np.uint64(0xD6E8FEB86659FD93) + np.uint64(salt),
+    )
+
+
+def _mix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Uniform [0, 1) from two keys."""
+    h = a ^ b
     for m in (0xFF51AFD7ED558CCD, 0xC4CEB9FE1A85EC53):
         h ^= h >> np.uint64(33)
         h *= np.uint64(m)
@@ -252,7 +265,9 @@ def _value_noise(s: np.ndarray, t: np.ndarray, cell: float, salt: int) -> np.nda
     i, j = np.floor(x), np.floor(y)
     fx, fy = x - i, y - j
     fx, fy = fx * fx * (3 - 2 * fx), fy * fy * (3 - 2 * fy)
-    a, b, c, d = (_hash(i + di, j + dj, salt) for dj in (0, 1) for di in (0, 1))
+    ki, kj = _keys(i, j, salt)
+    # cell (i + di, j + dj): the keys shift by di and dj times their multipliers (mod 2^64)
+    a, b, c, d = (_mix(ki + np.uint64(di * 0x9E3779B97F4A7C15), kj + np.uint64(dj * 0xD6E8FEB86659FD93)) for dj in (0, 1) for di in (0, 1))
     return (a + (b - a) * fx) * (1 - fy) + (c + (d - c) * fx) * fy
 
 
@@ -288,16 +303,16 @@ def texture_albedo(texture: np.ndarray, colour: np.ndarray, p: np.ndarray, n: np
     ``(x, y)`` on horizontal faces and (position along the face, z) on the others.
     """
     flat = np.abs(n[:, 2]) > 0.7
-    tang = np.column_stack([-n[:, 1], n[:, 0]])
-    tang /= np.maximum(np.linalg.norm(tang, axis=1, keepdims=True), 1e-12)
-    s_all = np.where(flat, p[:, 0], np.sum(p[:, :2] * tang, axis=1))
+    tx, ty = -n[:, 1], n[:, 0]
+    length = np.maximum(np.sqrt(tx * tx + ty * ty), 1e-12)
+    s_all = np.where(flat, p[:, 0], rowdot(p[:, :2], (tx / length, ty / length)))
     t_all = np.where(flat, p[:, 1], p[:, 2])
     out = colour.copy()
     for i, name in enumerate(TEXTURES):
-        m = np.nonzero(texture == i)[0]
+        m = np.flatnonzero(texture == i)
         if name == "plain" or len(m) == 0:
             continue
-        s, t, f, c = s_all[m], t_all[m], fp[m], colour[m]
+        s, t, f, c = s_all[m], t_all[m], fp[m], np.take(colour, m, axis=0)
         if name == "brick":  # running bond, 0.25 x 0.075 m courses, 12 mm darker mortar
             L, H = 0.25, 0.075
             row = np.floor(t / H)
@@ -379,27 +394,33 @@ class Camera:
         sp = np.where(hit & ~is_dyn, prim, 0)  # static triangle per pixel (0: a placeholder)
         semantic = np.where(hit, self._semantic[sp], np.uint8(Semantic.SKY))
         instance = np.full(len(d), -1, dtype=np.int16)
-        normal = self._normal[sp]
-        fp = t * self._pixel_angle / np.maximum(np.abs(np.sum(normal * d, axis=1)), 0.2)
-        albedo = texture_albedo(self._texture[sp], self._colour[sp], p, normal, fp)
+        normal = np.take(self._normal, sp, axis=0)
+        facing = rowdot(normal, d)
+        fp = t * self._pixel_angle / np.maximum(np.abs(facing), 0.2)
+        albedo = texture_albedo(self._texture[sp], np.take(self._colour, sp, axis=0), p, normal, fp)
         if np.any(is_dyn):
-            dp = prim[is_dyn]
+            on = np.flatnonzero(is_dyn)
+            dp = prim[on]
             tri = verts[faces[dp]]  # k x 3 x 3
             nd = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-            normal[is_dyn] = nd / np.maximum(np.linalg.norm(nd, axis=1, keepdims=True), 1e-12)
-            semantic[is_dyn] = Semantic.PEDESTRIAN
-            instance[is_dyn] = part[dp] // 10
+            normal[on] = nd / np.maximum(np.linalg.norm(nd, axis=1, keepdims=True), 1e-12)
+            facing[on] = rowdot(normal[on], d[on])
+            semantic[on] = Semantic.PEDESTRIAN
+            instance[on] = part[dp] // 10
             look = appearance or Appearance.neutral(int(part.max()) // 10 + 1)
-            albedo[is_dyn] = look.part_colours()[part[dp]]
+            albedo[on] = look.part_colours()[part[dp]]
         # normals face the camera; shadow rays leave just above the surface towards the sun
-        normal *= np.where(np.sum(normal * d, axis=1) > 0, -1.0, 1.0)[:, None]
+        normal *= np.where(facing > 0, -1.0, 1.0)[:, None]
         sun = lighting.sun_direction
         cos_sun = np.where(hit, normal @ sun, 0.0)
-        lit = np.nonzero(cos_sun > 0)[0]
-        a, b = p[lit] + 1e-3 * normal[lit], p[lit] + 1e3 * sun
-        shadow = self._static.blocked(a, b) | (dynamic.blocked(a, b) if dynamic is not None else False)
+        lit = np.flatnonzero(cos_sun > 0)
+        p_lit = np.take(p, lit, axis=0)
+        rays = segment_rays(p_lit + 1e-3 * np.take(normal, lit, axis=0), p_lit + 1e3 * sun)
+        shadow = self._static.occluded(*rays[:3])
+        if dynamic is not None:
+            shadow |= dynamic.occluded(*rays[:3])
         direct = np.zeros(len(d))
-        direct[lit] = cos_sun[lit] * ~shadow
+        direct[lit] = cos_sun[lit] * ~(shadow & rays[3])
         linear = albedo * (lighting.ambient + lighting.sun_intensity * direct)[:, None]
         sky = np.asarray(lighting.sky_colour)
         horizon = 0.55 * sky + 0.45 * np.array([0.85, 0.87, 0.90])

@@ -11,6 +11,7 @@ import numpy as np
 __all__ = [
     "rot2",
     "cross2",
+    "rowdot",
     "mirror",
     "segment_crossing",
     "crosses_any",
@@ -30,6 +31,17 @@ def rot2(yaw: float | np.ndarray) -> np.ndarray:
 def cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """z-component of the cross product of 2D vectors, broadcast."""
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def rowdot(a: np.ndarray, b) -> np.ndarray:
+    """Row-wise dot products of (k, d) vectors ``a`` with ``b`` ((k, d), (d,) or a sequence of d
+    columns or scalars), summed from zero left to right exactly as ``np.sum(a * b, axis=1)``
+    (numpy reduces two- and three-wide rows many times slower)."""
+    b = b.T if isinstance(b, np.ndarray) else b
+    out = 0.0 + a[:, 0] * b[0]
+    for k in range(1, a.shape[1]):
+        out = out + a[:, k] * b[k]
+    return out
 
 
 def mirror(points: np.ndarray, line_point: np.ndarray, normal: np.ndarray) -> np.ndarray:

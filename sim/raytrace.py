@@ -24,7 +24,7 @@ from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
 from .beams import GROW, Beams, Blockers, Mirrors, Targets, beam_members, trace_beams
-from .geometry import cross2, crosses_any
+from .geometry import cross2, crosses_any, rowdot
 from .scene import Reflectors, Scene
 
 __all__ = [
@@ -125,13 +125,6 @@ def segment_rays(start: np.ndarray, end: np.ndarray, clear_end: np.ndarray | flo
     origin = np.empty(d.shape, dtype=np.float32)
     np.add(start, _EPS * unit, out=origin, casting="same_kind")
     return origin, unit.astype(np.float32), np.maximum(tfar, 0.0).astype(np.float32), tfar > 0
-
-
-def _dot3(a: np.ndarray, b) -> np.ndarray:
-    """Row-wise dot products of (k, 3) vectors with ``b`` ((k, 3), (3,) or a triple of columns or
-    scalars), summed from zero left to right as ``np.sum(a * b, axis=1)`` does."""
-    b = b.T if isinstance(b, np.ndarray) else b
-    return 0.0 + a[:, 0] * b[0] + a[:, 1] * b[1] + a[:, 2] * b[2]
 
 
 class Occluder:
@@ -620,15 +613,15 @@ class Tracer:
         d_out, d_back = _rows(paths.depart, out_i), _rows(paths.depart, back_i)
         a_out, a_back = _rows(paths.arrive, out_i), _rows(paths.arrive, back_i)
         v_sc = _rows(sc.velocity, j)
-        dldt = -_dot3(d_out + d_back, v_radar) + _dot3(a_out + a_back, v_sc)
+        dldt = -rowdot(d_out + d_back, v_radar) + rowdot(a_out + a_back, v_sc)
 
         # diffuse pattern: wall patches by incidence/exit angles, bodies by bistatic angle beta
         normal = _rows(sc.normal, j)
         n3 = (normal[:, 0], normal[:, 1], 0.0)
-        cos_in = np.clip(-_dot3(a_out, n3), 0.0, 1.0)
-        cos_out = np.clip(-_dot3(a_back, n3), 0.0, 1.0)
+        cos_in = np.clip(-rowdot(a_out, n3), 0.0, 1.0)
+        cos_out = np.clip(-rowdot(a_back, n3), 0.0, 1.0)
         lobe = (cos_in * cos_out) ** (sc.exponent[j] / 2)
-        bistatic = ((1.0 + _dot3(a_out, a_back)) / 2) ** sc.bistatic[j]
+        bistatic = ((1.0 + rowdot(a_out, a_back)) / 2) ** sc.bistatic[j]
         rcs = sc.rcs[j] * lobe * bistatic
 
         # each interaction from TX to RX as a row of one table: the out path's reflections, the
