@@ -1,110 +1,246 @@
-"""Simulator speed on one process: raw Embree, the tracer, labelled radar frames per second.
+"""Simulator speed on one process: labelled radar frames, their Embree share, the camera, cluttered
+scenes and the `nlos paths` query.
 
-Run: ``python benchmarks/sim_speed.py`` (writes ``benchmarks/results/sim_speed.json``). All figures
-come from one run on one process, so their ratios are meaningful on a shared machine.
+Run: ``python benchmarks/sim_speed.py`` (writes ``benchmarks/results/sim_speed.json`` and
+``benchmarks/results/sim_speed_complexity.png``). Every figure comes from one run on one process,
+and the ratios (frame time against its own Embree time, cluttered against plain B1) are what to
+compare across machines: on a shared machine absolute times drift.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
-import sys
-import time
 
-import numpy as np
+# one core: numpy's BLAS would otherwise spread its small products over every core
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import contextlib  # noqa: E402
+import cProfile  # noqa: E402
+import dataclasses  # noqa: E402
+import math  # noqa: E402
+import pstats  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+import tracemalloc  # noqa: E402
+
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from common import ROOT, best_of, write_result  # noqa: E402
+from common import RESULTS, ROOT, write_result  # noqa: E402
 
 from sim.actors import body_mesh  # noqa: E402
 from sim.camera import Appearance, Camera, CameraConfig, Lighting  # noqa: E402
+from sim.raytrace import Occluder  # noqa: E402
 from sim.scenario import demo_scenario  # noqa: E402
-from sim.scene import load_scene  # noqa: E402
+from sim.scene import ObjectSpec, SceneSpec, load_scene  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 from sim.simulator import SimulationConfig, Simulator  # noqa: E402
 
+#: Boxes of the cluttered scenes: (length, width, height, share) of parked cars, vans, bollards, pillars.
+BOX_KINDS = ((4.3, 1.8, 1.5, 0.25), (5.2, 2.0, 2.4, 0.1), (0.25, 0.25, 1.0, 0.4), (0.5, 0.5, 3.0, 0.25))
 
-def embree_raw(scene, n_rays: int, rng) -> float:
-    """Closest-hit rays/s of trimesh's Embree intersector on the scene mesh."""
-    from trimesh.ray.ray_pyembree import RayMeshIntersector
+#: The `nlos paths` query on the simulator's side, as a separate process.
+PATHS_QUERY = (
+    "import numpy as np; from sim.scene import load_scene; from sim.raytrace import Tracer; "
+    "t = Tracer(load_scene('scenes/b1.toml')); "
+    "p = t.specular_paths(np.array([-6.0, -1.0, 0.6]), np.array([[3.0, 10.0, 0.6]]), 2); print(len(p))"
+)
 
-    intersector = RayMeshIntersector(scene.mesh())
-    origins = np.column_stack([rng.uniform(-20, 4, n_rays), rng.uniform(-2, 2, n_rays), np.full(n_rays, 0.6)])
-    az = rng.uniform(-np.pi, np.pi, n_rays)
-    dirs = np.column_stack([np.cos(az), np.sin(az), rng.uniform(-0.05, 0.05, n_rays)])
-    intersector.intersects_first(origins[:1000], dirs[:1000])  # build the BVH outside the timing
-    return n_rays / best_of(lambda: intersector.intersects_first(origins, dirs), 3)
+
+def cluttered(base: SceneSpec, n: int, rng: np.random.Generator) -> SceneSpec:
+    """B1 with ``n`` boxes that do not overlap: in the ego road's left lane, the left branch and
+    the right branch's far lane (the demo ego drives in the others), aligned with the road +-10 deg."""
+    lay = base.layout
+    w, wc, he = lay.road_width, lay.cross_road_width, lay.half_extent
+    regions = np.array([[-lay.approach_length + 1, -1.0, 0.2, w / 2], [0.0, wc, w / 2 + 0.5, he], [wc / 2 + 0.3, wc, -he, -w / 2 - 0.5]])
+    area = (regions[:, 1] - regions[:, 0]) * (regions[:, 3] - regions[:, 2])
+    share = np.array([k[3] for k in BOX_KINDS])
+    objects, centres, radii = [], np.zeros((0, 2)), np.zeros(0)
+    while len(objects) < n:
+        x0, x1, y0, y1 = regions[rng.choice(len(regions), p=area / area.sum())]
+        length, width, height, _ = BOX_KINDS[rng.choice(len(BOX_KINDS), p=share / share.sum())]
+        yaw = (0.0 if x1 - x0 > y1 - y0 else 90.0) + rng.uniform(-10, 10)
+        c = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+        radius = 0.5 * math.hypot(length, width)
+        if len(centres) and np.min(np.linalg.norm(centres - c, axis=1) - radii) < radius:
+            continue
+        centres, radii = np.vstack([centres, c]), np.append(radii, radius)
+        objects.append(ObjectSpec(name=f"box{len(objects)}", position=(c[0], c[1], 0.0), size=(length, width, height), yaw_deg=yaw, material="metal"))
+    return dataclasses.replace(base, name=f"{base.name} + {n} boxes", objects=tuple(objects))
+
+
+@contextlib.contextmanager
+def recorded_rays():
+    """Every ray batch the Embree scenes answer for visibility inside the block: (scene, rays)."""
+    calls = []
+    original = Occluder.occluded
+
+    def occluded(self, origin, unit, tfar):
+        calls.append((self, origin, unit, tfar))
+        return original(self, origin, unit, tfar)
+
+    Occluder.occluded = occluded
+    try:
+        yield calls
+    finally:
+        Occluder.occluded = original
+
+
+def radar_figures(sim: Simulator, times: np.ndarray) -> dict:
+    """Labelled radar frames per second, and each frame against the Embree time of its own rays."""
+    sim.frame(times[0], np.random.default_rng(0))  # warm up
+    frame_s, embree_s, rays = [], [], 0
+    for i, t in enumerate(times):
+        with recorded_rays() as calls:
+            t0 = time.perf_counter()
+            sim.frame(t, np.random.default_rng([0, i]))
+            frame_s.append(time.perf_counter() - t0)
+        # replay the frame's visibility queries on Embree alone (its float32 rays are ready)
+        t0 = time.perf_counter()
+        for occ, origin, unit, tfar in calls:
+            occ._scene.run(origin, unit, dists=tfar, query="OCCLUDED")
+        embree_s.append(time.perf_counter() - t0)
+        rays += sum(len(c[1]) for c in calls)
+    frame_s, embree_s = np.array(frame_s), np.array(embree_s)
+    return {
+        "radar_frames_per_s": len(times) / frame_s.sum(),
+        "embree_occlusion_rays_per_s": rays / embree_s.sum(),
+        "frame_to_embree_ratio": float(np.median(frame_s / embree_s)),
+        "embree_rays_per_frame": rays / len(times),
+        "frames": len(times),
+    }
+
+
+def radar_profile(sim: Simulator, times: np.ndarray) -> dict:
+    """Share (%) of a radar frame's time in each stage (cumulative, from cProfile)."""
+    stages = {
+        "beam tracing": "trace_beams", "targets in beams": "beam_members", "back-trace": "_back_trace",
+        "legs": "_legs", "Embree occlusion": "occluded", "visibility (numpy)": "_visible", "pairing": "_combine",
+        "detect": "detect", "scatterers": "scatterers", "bodies": "bodies", "ground truth": "pedestrian_truth",
+    }
+    profile = cProfile.Profile()
+    profile.enable()
+    for i, t in enumerate(times):
+        sim.frame(t, np.random.default_rng([0, i]))
+    profile.disable()
+    stats = pstats.Stats(profile).stats
+    total = sum(v[2] for v in stats.values())
+    cumulative = {name: sum(v[3] for (_, _, fn), v in stats.items() if fn == func) for name, func in stages.items()}
+    # each step's own work: without the Embree calls and the beam tests it makes
+    cumulative["visibility (numpy)"] -= cumulative["Embree occlusion"]
+    cumulative["back-trace"] -= cumulative["targets in beams"]
+    return {name: round(100 * s / total, 1) for name, s in cumulative.items()}
+
+
+def camera_figures(sim: Simulator, times: np.ndarray) -> dict:
+    """Camera frames per second (default 320 x 160 pinhole) with three pedestrians in view."""
+    config = CameraConfig()
+    camera = Camera(sim.scene, config)
+    lighting = Lighting.sample(np.random.default_rng(1))
+    look = Appearance.sample(len(sim.pedestrians), np.random.default_rng(2))
+    frames = [(sim.ego.pose(np.array(t)), body_mesh(sim.bodies(t))) for t in times]
+    camera.render(*frames[0], lighting, look)
+    t0 = time.perf_counter()
+    for pose, mesh in frames:
+        camera.render(pose, mesh, lighting, look)
+    return {"camera_frames_per_s": len(frames) / (time.perf_counter() - t0), "camera_resolution": [config.width, config.height]}
+
+
+def complexity_figures(base: SceneSpec, boxes: list[int], orders: list[int], frames: int) -> dict:
+    """Frame time of B1 with more and more boxes, per reflection order, as ratios to plain B1, and
+    the peak memory (numpy and Python allocations) of one frame."""
+    rows = []
+    for order in orders:
+        for n in boxes:
+            spec = cluttered(base, n, np.random.default_rng(n)) if n else base
+            sim = Simulator(demo_scenario(spec, np.random.default_rng(0), ego_speed_kmh=10.8), SimulationConfig(max_order=order), seed=0)
+            times = np.linspace(0.5, 9.5, frames)
+            sim.frame(times[0], np.random.default_rng(0))
+            t0 = time.perf_counter()
+            for i, t in enumerate(times):
+                sim.frame(t, np.random.default_rng([0, i]))
+            frame_s = (time.perf_counter() - t0) / frames
+            tracemalloc.start()
+            sim.frame(times[frames // 2], np.random.default_rng(0))
+            peak = tracemalloc.get_traced_memory()[1]
+            tracemalloc.stop()
+            rows.append({"order": order, "boxes": n, "reflectors": len(sim.scene.reflectors), "frame_s": frame_s, "peak_mib": peak / 2**20})
+            print(f"  order {order}, {n:4d} boxes ({rows[-1]['reflectors']:4d} reflectors): {1e3 * frame_s:8.1f} ms/frame, peak {peak / 2**20:7.1f} MiB")
+    for row in rows:
+        plain = next(r for r in rows if r["order"] == row["order"] and r["boxes"] == 0)
+        row["ratio_to_b1"] = row["frame_s"] / plain["frame_s"]
+    return {"complexity": rows}
+
+
+def plot_complexity(rows: list[dict], path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for order in sorted({r["order"] for r in rows}):
+        mine = [r for r in rows if r["order"] == order]
+        ax.plot([r["reflectors"] for r in mine], [r["ratio_to_b1"] for r in mine], "o-", label=f"order {order}")
+    ax.set_xlabel("reflectors (B1 with 0 .. n boxes)")
+    ax.set_ylabel("frame time / plain B1")
+    ax.set_title("Radar frame time against scene complexity")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.savefig(path, dpi=130, bbox_inches="tight")
+    plt.close(fig)
+
+
+def paths_figures(runs: int) -> dict:
+    """Wall time (s) of the `nlos paths` query on B1 run by the simulator alone, as a process."""
+    wall = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", PATHS_QUERY], cwd=ROOT, check=True, capture_output=True)
+        wall.append(time.perf_counter() - t0)
+    return {"paths_cli_s": float(np.median(wall))}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--frames", type=int, default=100, help="radar frames to time")
-    parser.add_argument("--rays", type=int, default=200_000, help="rays for the raw Embree figure")
+    parser.add_argument("--frames", type=int, default=100, help="radar and camera frames to time")
+    parser.add_argument("--boxes", type=int, nargs="+", default=[0, 10, 50, 100, 200, 250], help="box counts of the cluttered scenes")
+    parser.add_argument("--orders", type=int, nargs="+", default=[3, 4], help="reflection orders of the cluttered scenes")
+    parser.add_argument("--complexity-frames", type=int, default=4, help="frames per cluttered scene")
     args = parser.parse_args()
 
     scene = load_scene(ROOT / "scenes" / "b1.toml")
-    rng = np.random.default_rng(0)
-    embree = embree_raw(scene, args.rays, rng)
-
     config = SimulationConfig()
-    scenario = demo_scenario(scene.spec, np.random.default_rng(0), ego_speed_kmh=10.8)
-    sim = Simulator(scenario, config, seed=0)
+    sim = Simulator(demo_scenario(scene.spec, np.random.default_rng(0), ego_speed_kmh=10.8), config, seed=0)
     times = sim.frame_times()[: args.frames]
-    sim.frame(times[0], np.random.default_rng(0))  # warm up
 
-    rays = 0
-    trace_s = 0.0
-    points = 0
-    t0 = time.perf_counter()
-    for i, t in enumerate(times):
-        frame_rng = np.random.default_rng([0, i])
-        radar, yaw, v = sim.ego.radar_state(t)
-        sc, occ = sim.scatterers(t, radar)
-        t1 = time.perf_counter()
-        ret = sim.tracer.returns(radar, v, sc, max_order=config.max_order, max_length=2 * config.radar.max_range, dynamic=occ)
-        trace_s += time.perf_counter() - t1
-        rays += ret.rays
-        points += len(sim.frame(t, frame_rng).detections)
-    total = time.perf_counter() - t0
-    # the loop above traced every frame twice (once timed alone, once inside frame())
-    frame_s = total - trace_s
-    tracer = rays / trace_s
-
-    camera_cfg = CameraConfig()
-    camera = Camera(sim.scene, camera_cfg)
-    lighting = Lighting.sample(np.random.default_rng(1))
-    look = Appearance.sample(len(scenario.pedestrians), np.random.default_rng(2))
-    meshes = [(sim.ego.pose(np.array(t)), body_mesh(sim.bodies(t))) for t in times]
-    t0 = time.perf_counter()
-    for pose, mesh in meshes:
-        camera.render(pose, mesh, lighting, look)
-    camera_s = time.perf_counter() - t0
-    figures = {
-        "embree_rays_per_s": embree,
-        "tracer_rays_per_s": tracer,
-        "tracer_to_embree_ratio": tracer / embree,
-        "radar_frames_per_s": len(times) / frame_s,
-        "camera_frames_per_s": len(times) / camera_s,
-        "camera_resolution": [camera_cfg.width, camera_cfg.height],
-        "real_time_factor": len(times) / frame_s / config.radar.frame_rate_hz,
-        "rays_per_frame": rays / len(times),
-        "points_per_frame": points / len(times),
-        "frames": len(times),
-    }
+    figures = radar_figures(sim, times)
+    figures["radar_profile_percent"] = radar_profile(sim, times[:20])
+    figures.update(camera_figures(sim, times))
+    figures.update(complexity_figures(scene.spec, args.boxes, args.orders, args.complexity_frames))
+    figures.update(paths_figures(5))
+    plot = RESULTS / "sim_speed_complexity.png"
+    plot_complexity(figures["complexity"], plot)
     out = write_result(
         "sim_speed",
         figures,
-        {"scene": "scenes/b1.toml", "scenario": "demo_scenario seed 0, 3 pedestrians, ego 10.8 km/h",
-         "simulation": to_dict(config), "embree_rays": args.rays},
+        {
+            "scene": "scenes/b1.toml",
+            "scenario": "demo_scenario seed 0, 3 pedestrians, ego 10.8 km/h",
+            "simulation": to_dict(config),
+            "cluttered_boxes": {"counts": args.boxes, "orders": args.orders, "frames": args.complexity_frames, "kinds": BOX_KINDS},
+            "paths_query": PATHS_QUERY,
+            "threads": "numpy's BLAS limited to one thread",
+        },
     )
-    print(f"raw Embree (trimesh intersects_first): {embree / 1e6:.2f} M rays/s")
-    print(f"tracer visibility rays: {tracer / 1e6:.2f} M rays/s ({tracer / embree:.2f} x raw Embree), "
-          f"{rays / len(times):.0f} rays/frame")
-    print(f"labelled radar frames: {figures['radar_frames_per_s']:.1f} frames/s on one process "
-          f"({figures['real_time_factor']:.1f} x real time), {points / len(times):.0f} points/frame")
-    print(f"camera frames ({camera_cfg.width}x{camera_cfg.height}, {camera_cfg.model}): "
-          f"{figures['camera_frames_per_s']:.1f} frames/s on one process")
-    print(f"wrote {out}")
+    print(f"labelled radar frames: {figures['radar_frames_per_s']:.1f} frames/s on one process, "
+          f"{figures['frame_to_embree_ratio']:.1f} x the Embree time of their own visibility rays "
+          f"({figures['embree_occlusion_rays_per_s'] / 1e6:.1f} M rays/s)")
+    print(f"camera frames ({figures['camera_resolution'][0]}x{figures['camera_resolution'][1]}): {figures['camera_frames_per_s']:.1f} frames/s")
+    print(f"`nlos paths` query (simulator side): {figures['paths_cli_s']:.2f} s; wrote {out} and {plot}")
 
 
 if __name__ == "__main__":
