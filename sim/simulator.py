@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .actors import BodyState, Ego, OdometryConfig, Pedestrian, body_mesh, scatter_points
+from .geometry import rowdot
 from .radar import Detections, RadarConfig, detect
 from .raytrace import Kind, Occluder, Returns, Scatterers, Tracer, is_nlos
 from .scenario import ScenarioSpec
@@ -94,6 +95,7 @@ class Simulator:
         self.pedestrians = [Pedestrian(p) for p in scenario.pedestrians]
         self.radar_height = scenario.ego.radar_mount[2]
         self._patches = self._wall_patches()
+        self._patch_scatterers = self._surface(self._patches)
         self._clutter = self._static_clutter(np.random.default_rng([seed, 1]))
 
     # --- static scatterers ---------------------------------------------------------------------
@@ -116,6 +118,23 @@ class Simulator:
             sigma0=params[:, 1],
             exponent=params[:, 2],
             object_id=r.object_id[face],
+        )
+
+    def _surface(self, pt: dict[str, np.ndarray]) -> Scatterers:
+        """Every wall patch as a scatterer; its RCS depends on the range and is set per frame."""
+        m = len(pt["position"])
+        return Scatterers(
+            position=pt["position"],
+            velocity=np.zeros((m, 3)),
+            rcs=np.zeros(m),
+            normal=pt["normal"],
+            exponent=pt["exponent"],
+            bistatic=np.full(m, self.config.surface_bistatic_exponent),
+            kind=np.full(m, Kind.SURFACE, dtype=np.int8),
+            object_id=pt["object_id"].astype(np.int64),
+            instance=np.full(m, -1, dtype=np.int64),
+            part=np.full(m, -1, dtype=np.int64),
+            clearance=np.zeros(m),
         )
 
     def _ground_height(self, xy: np.ndarray) -> np.ndarray:
@@ -196,25 +215,14 @@ class Simulator:
         """The frame's scatterers (wall patches near the radar, clutter, bodies) and body occluder."""
         radar_cfg = self.config.radar
         pt = self._patches
-        dist = np.linalg.norm(pt["position"] - radar, axis=1)
-        near = np.nonzero(dist < radar_cfg.max_range)[0]
+        rel = pt["position"] - radar
+        dist = np.sqrt(rowdot(rel, rel))
+        near = np.flatnonzero(dist < radar_cfg.max_range)
         footprint = 2 * dist[near] * math.tan(math.radians(radar_cfg.elevation_beamwidth_deg) / 2)
         area = pt["width"][near] * np.minimum(pt["height"][near], footprint)
-        m = len(near)
-        walls = Scatterers(
-            position=pt["position"][near],
-            velocity=np.zeros((m, 3)),
-            rcs=pt["sigma0"][near] * area,
-            normal=pt["normal"][near],
-            exponent=pt["exponent"][near],
-            bistatic=np.full(m, self.config.surface_bistatic_exponent),
-            kind=np.full(m, Kind.SURFACE, dtype=np.int8),
-            object_id=pt["object_id"][near].astype(np.int64),
-            instance=np.full(m, -1, dtype=np.int64),
-            part=np.full(m, -1, dtype=np.int64),
-            clearance=np.zeros(m),
-        )
-        clutter_near = np.nonzero(np.linalg.norm(self._clutter.position - radar, axis=1) < radar_cfg.max_range)[0]
+        walls = replace(self._patch_scatterers.take(near), rcs=pt["sigma0"][near] * area)
+        rel = self._clutter.position - radar
+        clutter_near = np.flatnonzero(np.sqrt(rowdot(rel, rel)) < radar_cfg.max_range)
         parts = [walls, self._clutter.take(clutter_near)]
         if bodies is None:
             bodies = self.bodies(t)
