@@ -32,6 +32,7 @@ __all__ = [
     "Label",
     "LABEL_NAMES",
     "Occluder",
+    "segment_rays",
     "SpecularPaths",
     "Scatterers",
     "Returns",
