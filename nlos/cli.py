@@ -1,9 +1,17 @@
-"""Command-line interface: ``nlos <command>`` (also ``python -m nlos``)."""
+"""Command-line interface: ``nlos <command>`` (also ``python -m nlos``).
+
+Every argument is checked when parsed (ranges, finiteness, file kinds). Known errors (bad
+configuration, data or runs, files that cannot be read or written) print one line and exit with
+status 2; Ctrl-C exits with 130 after saying how to resume; a closed pipe (``| head``) exits
+quietly. Anything else is a bug and keeps its traceback.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 from pathlib import Path
 
@@ -13,14 +21,88 @@ from sim.dataset import DatasetError
 from sim.labels import LABEL_NAMES
 from sim.schema import ConfigError
 
-__all__ = ["main"]
+from .checkpoint import RunError
+
+__all__ = ["main", "build_parser", "MAX_REFLECTIONS"]
+
+#: The most specular reflections ``nlos paths`` searches: the reflector sequences grow as n^k.
+MAX_REFLECTIONS = 4
+#: Picture formats ``nlos view`` writes.
+PICTURES = (".png", ".pdf", ".svg")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a usage error as one line (and status 2, as argparse's)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _integer(lo: int, hi: int | None = None):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < lo or (hi is not None and value > hi):
+            raise argparse.ArgumentTypeError(f"expected an integer in [{lo}, {hi}], got {value}" if hi is not None
+                                             else f"expected an integer >= {lo}, got {value}")
+        return value
+    return parse
+
+
+def _number(lo: float, hi: float, unit: str, lo_open: bool = False):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number ({unit}), got {text!r}") from None
+        if not math.isfinite(value) or value > hi or value < lo or (lo_open and value == lo):
+            raise argparse.ArgumentTypeError(f"expected a finite number in {'(' if lo_open else '['}{lo}, {hi}] {unit}, got {text}")
+        return value
+    return parse
+
 
 def _point(text: str) -> tuple[float, float]:
     try:
         x, y = (float(v) for v in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected X,Y in metres, got {text!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise argparse.ArgumentTypeError(f"expected finite X,Y in metres, got {text!r}")
     return x, y
+
+
+def _picture(text: str) -> Path:
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a directory; expected a picture file ({', '.join(PICTURES)})")
+    if path.suffix.lower() not in PICTURES:
+        raise argparse.ArgumentTypeError(f"expected a picture file ending in {', '.join(PICTURES)}, got {text!r}")
+    return path
+
+
+def _file(text: str) -> Path:
+    path = Path(text)
+    if not path.exists():
+        raise argparse.ArgumentTypeError(f"{text}: no such file")
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"{text}: not a file")
+    return path
+
+
+def _directory(text: str) -> Path:
+    path = Path(text)
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: no such directory")
+    return path
+
+
+def _new_or_directory(text: str) -> Path:
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: exists and is not a directory")
+    return path
 
 
 def _cmd_scene(args: argparse.Namespace) -> int:
@@ -71,8 +153,7 @@ def _cmd_paths(args: argparse.Namespace) -> int:
     return 0
 
 
-def _save(fig, out: str) -> Path:
-    path = Path(out)
+def _save(fig, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=130, bbox_inches="tight")
     return path
@@ -93,6 +174,8 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
         scene = load_scene(args.file)
         scenario = demo_scenario(scene.spec, np.random.default_rng(args.seed), ego_speed_kmh=args.ego_speed)
+        if args.time > scenario.duration:
+            raise ConfigError(f"{args.file}: --time {args.time} s is past the end of the demo scenario ({scenario.duration} s)")
         config = SimulationConfig()
         sim = Simulator(scenario, config, seed=args.seed, source=scene.source)
         frame = sim.frame(args.time, np.random.default_rng([args.seed, int(round(args.time * 1000))]))
@@ -147,10 +230,12 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
     scenes = scenes_by_layout(args.scenes)
     config = load_generation_config(args.config)
-    plan = split_plan(None if args.scenarios is None else args.scenarios)
-    header = {"split": "paper" if args.scenarios is None else f"paper proportions, {args.scenarios} scenarios",
+    # the held-out scenarios score every layout given (each once, then in the paper's proportions)
+    plan = split_plan(args.scenarios, tuple(sorted(scenes)))
+    header = {"created_by": "nlos generate",
+              "split": "paper" if args.scenarios is None else f"paper proportions, {args.scenarios} scenarios",
               "scene_files": [str(p) for p in args.scenes] if args.scenes else [f"built-in {n}" for n in BUILTIN_SCENES]}
-    summary = generate(args.out, scenes, plan, config, args.seed, workers=args.workers, header=header,
+    summary = generate(args.out, scenes, plan, config, args.seed, workers=args.workers, header=header, force=args.force,
                        progress=lambda it, total: tqdm(it, total=total, desc="scenarios", unit="scenario"))
     print(f"{args.out}: {summary.scenarios} scenarios ({summary.generated} generated, {summary.skipped} already complete), "
           f"{summary.frames} frames, {summary.points} points ({summary.points / max(summary.frames, 1):.0f} per frame), "
@@ -199,12 +284,15 @@ def _cmd_stats(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from .checkpoint import claim_run
     from .train import load_train_config, train
 
     cfg = load_train_config(args.config, quick=args.quick)
-    summary = train(_open(args), args.out, cfg, progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=False))
+    claim_run(args.out, args.force)
+    summary = train(_open(args), args.out, cfg, progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=False),
+                    force=args.force)
     held = summary["held_out"]["all"]
-    print(f"{args.out}: best epoch {summary['best_epoch']} of {cfg.epochs}, held-out accuracy {held['accuracy']:.3f}, "
+    print(f"{args.out}: best epoch {summary['best_epoch']} of {cfg.epochs}, {summary['scored_on']}: accuracy {held['accuracy']:.3f}, "
           f"macro-F1 {held['macro_f1']:.3f}, surface IoU {held.get('surface_iou', float('nan')):.3f}; "
           f"{summary['params']:,} parameters, {summary['macs_per_frame'] / 1e9:.2f} GMACs per frame, "
           f"{summary['train_seconds']:.0f} s")
@@ -230,8 +318,12 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from .train import HELD_OUT, evaluate_model, load_run
 
     model, cfg, _ = load_run(args.run)
-    splits = None if args.all else HELD_OUT
-    sequences = _open(args, splits)
+    sequences = _open(args)
+    if not args.all:
+        sequences = [s for s in sequences if s.split in HELD_OUT]
+        if not sequences:
+            raise DatasetError(f"{args.data}: no held-out sequences (splits {', '.join(HELD_OUT)}); --all scores every "
+                               "sequence, the training ones included")
     report = evaluate_model(model, FrameDataset(sequences, cfg.data, use_camera=cfg.uses_camera), cfg.batch_size)
     if args.json:
         print(json.dumps(report))
@@ -244,14 +336,18 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 def _cmd_ablate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from .checkpoint import claim_run
     from .train import ablation_configs, load_train_config, train
 
     base = load_train_config(args.config, quick=args.quick)
+    variants = ablation_configs(base, args.which)
+    for name in variants:
+        claim_run(Path(args.out) / name, args.force)
     sequences = _open(args)
     rows = {}
-    for name, cfg in ablation_configs(base, args.which).items():
+    for name, cfg in variants.items():
         print(f"== {name}")
-        summary = train(sequences, Path(args.out) / name, cfg,
+        summary = train(sequences, Path(args.out) / name, cfg, force=args.force,
                         progress=lambda it, total, desc: tqdm(it, total=total, desc=f"{name} {desc}", leave=False))
         rows[name] = summary["held_out"]
     out = Path(args.out) / "ablations.json"
@@ -273,16 +369,23 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from .bench import load_bench_config, run_bench
 
     cfg = load_bench_config(args.config, full=args.full)
-    summary = run_bench(args.out, cfg, data=args.data, reuse=args.reuse,
-                        progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=desc.startswith("bench")))
+    try:
+        summary = run_bench(args.out, cfg, data=args.data, reuse=args.reuse,
+                            progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=desc.startswith("bench")))
+    except KeyboardInterrupt:
+        raise _Interrupted(f"finished runs are kept in {Path(args.out) / 'runs'}; the same command with --reuse continues") from None
     print((Path(args.out) / "tables.md").read_text())
     loc, rt = summary["localization"], summary["runtime_ms"]
+
+    def num(v, digits=2):
+        return "-" if v is None else f"{v:.{digits}f}"
+
     for ego in ("static", "dynamic"):
         r = loc[ego]
-        print(f"ego-{ego}: LOS error {r['los_error_m']:.2f} m, NLOS error {r['nlos_error_m']:.2f} m, NLOS recall "
-              f"{r['nlos_recall']:.2f}, false positives {r['false_positives_per_frame']:.2f}/frame")
+        print(f"ego-{ego}: LOS error {num(r['los_error_m'])} m, NLOS error {num(r['nlos_error_m'])} m, NLOS recall "
+              f"{num(r['nlos_recall'])}, false positives {num(r['false_positives_per_frame'])}/frame")
     print(f"runtime: learning {rt['learning']:.1f} ms + tracing {rt['tracing']:.1f} ms = {rt['total']:.1f} ms "
-          f"({rt['fps']:.1f} FPS); early detection {summary['early_detection_s']:.2f} s; "
+          f"({rt['fps']:.1f} FPS); early detection {num(summary['early_detection_s'])} s; "
           f"wrote {args.out}/summary.json in {summary['stages_s']['total_s'] / 60:.1f} min")
     return 0
 
@@ -294,68 +397,79 @@ def _data_arguments(p: argparse.ArgumentParser, positional: bool = False) -> Non
         p.add_argument("data", help=text)
     else:
         p.add_argument("--data", required=True, help=text)
-    p.add_argument("--source-config", help="reader configuration (TOML: GhostConfig, RadarScenesConfig or RosbagConfig fields)")
+    p.add_argument("--source-config", type=_file,
+                   help="reader configuration (TOML: GhostConfig, RadarScenesConfig or RosbagConfig fields)")
 
 
 def _threads_argument(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--threads", type=int, default=1,
+    p.add_argument("--threads", type=_integer(1, 256), default=1,
                    help="torch threads (default 1: fastest when other work shares the cores; try the number of cores on a "
                         "quiet machine)")
+
+
+def _seed_argument(p: argparse.ArgumentParser, text: str) -> None:
+    p.add_argument("--seed", type=_integer(0, 2**63 - 1), default=0, help=text)
 
 
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
-    parser = argparse.ArgumentParser(prog="nlos", description=__doc__)
+    parser = _Parser(prog="nlos", description=__doc__.split("\n\n")[0])
     parser.add_argument("--version", action="version", version=f"nlos-radar {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("scene", help="print a scene's reflector segments and bounds")
-    p.add_argument("scene", help="scene file (TOML)")
+    p.add_argument("scene", type=_file, help="scene file (TOML)")
     p.add_argument("--json", action="store_true", help='print {"reflectors": [[x0, y0, x1, y1], ...], "bounds": [...]}')
     p.set_defaults(func=_cmd_scene)
 
     p = sub.add_parser("paths", help="every one-way specular path between two points")
-    p.add_argument("scene", help="scene file (TOML)")
+    p.add_argument("scene", type=_file, help="scene file (TOML)")
     p.add_argument("--from", dest="origin", type=_point, required=True, metavar="X,Y",
                    help="start point in the scene's world frame (m), e.g. --from -8,-1")
     p.add_argument("--to", dest="target", type=_point, required=True, metavar="X,Y", help="end point in the world frame (m)")
-    p.add_argument("--max-reflections", type=int, default=2, metavar="K",
-                   help="most specular reflections per path (default 2; 0: the direct path only)")
-    p.add_argument("--height", type=float, default=0.6, help="height of both points above the ground (m), default the radar's")
+    p.add_argument("--max-reflections", type=_integer(0, MAX_REFLECTIONS), default=2, metavar="K",
+                   help=f"most specular reflections per path, 0-{MAX_REFLECTIONS} (default 2; 0: the direct path only)")
+    p.add_argument("--height", type=_number(0.0, 100.0, "m", lo_open=True), default=0.6,
+                   help="height of both points above the ground (m), default the radar's")
     p.add_argument("--json", action="store_true", help='print {"paths": [{"reflectors", "points", "length"}, ...]}')
     p.set_defaults(func=_cmd_paths)
 
     p = sub.add_parser("view", help="draw one frame: a scene's demo scenario, or a dataset file's frame")
-    p.add_argument("file", help="scene file (.toml: simulates its demo scenario) or scenario file (.npz)")
-    p.add_argument("--frame", type=int, default=0, help="frame of a scenario file")
-    p.add_argument("--seed", type=int, default=0, help="scene mode: demo scenario seed")
-    p.add_argument("--time", type=float, default=3.0, help="scene mode: time in the demo scenario (s)")
-    p.add_argument("--ego-speed", type=float, default=0.0, help="scene mode: ego speed (km/h), 0 for ego-static")
-    p.add_argument("--out", default="frame.png", help="picture to write (PNG; default frame.png)")
+    p.add_argument("file", type=_file, help="scene file (.toml: simulates its demo scenario) or scenario file (.npz)")
+    p.add_argument("--frame", type=_integer(0), default=0, help="frame of a scenario file")
+    _seed_argument(p, "scene mode: demo scenario seed")
+    p.add_argument("--time", type=_number(0.0, 3600.0, "s"), default=3.0, help="scene mode: time in the demo scenario (s)")
+    p.add_argument("--ego-speed", type=_number(0.0, 200.0, "km/h"), default=0.0,
+                   help="scene mode: ego speed (km/h), 0 for ego-static")
+    p.add_argument("--out", type=_picture, default=Path("frame.png"), help="picture to write (.png, .pdf or .svg; default frame.png)")
     p.set_defaults(func=_cmd_view)
 
     p = sub.add_parser("generate", help="generate a labelled dataset of sampled scenarios")
-    p.add_argument("--out", required=True, help="dataset directory (created; a re-run resumes)")
-    p.add_argument("--scenes", nargs="+", help="one scene file per layout (default: the built-in B1 and B2)")
+    p.add_argument("--out", type=_new_or_directory, required=True,
+                   help="dataset directory (created; a re-run resumes, a larger --scenarios grows it)")
+    p.add_argument("--scenes", nargs="+", type=_file, help="one scene file per layout (default: the built-in B1 and B2)")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--split", choices=["paper"], default="paper", help="the paper's split (124 scenarios)")
-    group.add_argument("--scenarios", type=int, help="this many scenarios in the paper's proportions")
-    p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
-    p.add_argument("--workers", type=int, default=1, help="worker processes")
-    p.add_argument("--config", help="generation configuration (TOML: [simulation], [sampler], [camera], [lidar], ...)")
+    group.add_argument("--scenarios", type=_integer(1), help="this many scenarios in the paper's proportions")
+    _seed_argument(p, "seed of every random draw (default 0)")
+    p.add_argument("--workers", type=_integer(1, 256), default=1, help="worker processes")
+    p.add_argument("--config", type=_file, help="generation configuration (TOML: [simulation], [sampler], [camera], [lidar], ...)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the dataset files of an OUT made with another seed, configuration or plan (other files stay)")
     p.set_defaults(func=_cmd_generate)
 
     p = sub.add_parser("train", help="train the fusion model")
     _data_arguments(p)
-    p.add_argument("--out", required=True, help="run directory")
-    p.add_argument("--config", help="training configuration (TOML), over the defaults or --quick")
+    p.add_argument("--out", type=_new_or_directory, required=True, help="run directory")
+    p.add_argument("--config", type=_file, help="training configuration (TOML), over the defaults or --quick")
     p.add_argument("--quick", action="store_true", help="the small configuration that trains in minutes")
+    p.add_argument("--force", action="store_true", help="replace a run that OUT already holds")
     _threads_argument(p)
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("evaluate", help="score a trained run: points and surface, ego-static and ego-dynamic")
-    p.add_argument("--run", required=True, help="run directory written by nlos train (its best.pt and configuration)")
+    p.add_argument("--run", type=_directory, required=True, help="run directory written by nlos train (its best.pt and configuration)")
     _data_arguments(p)
     p.add_argument("--all", action="store_true", help="every scenario, not only the held-out ones")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
@@ -364,11 +478,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("ablate", help="train the ablation variants (supp. Tables 4 and 6)")
     _data_arguments(p)
-    p.add_argument("--out", required=True, help="directory of the runs, one per variant, and ablations.json")
+    p.add_argument("--out", type=_new_or_directory, required=True, help="directory of the runs, one per variant, and ablations.json")
     p.add_argument("--which", nargs="+", default=["table4", "table6"], choices=["table4", "table6"],
                    help="table4: w/o camera, w/o aux loss; table6: the Q/K/V modality assignments (default both)")
-    p.add_argument("--config", help="training configuration (TOML) of the variants' base, over the defaults or --quick")
+    p.add_argument("--config", type=_file, help="training configuration (TOML) of the variants' base, over the defaults or --quick")
     p.add_argument("--quick", action="store_true", help="the small configuration that trains in minutes")
+    p.add_argument("--force", action="store_true", help="replace the variants' runs that OUT already holds")
     _threads_argument(p)
     p.set_defaults(func=_cmd_ablate)
 
@@ -376,9 +491,11 @@ def build_parser() -> argparse.ArgumentParser:
     size = p.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_true", help="16 scenarios and the quick model (the default)")
     size.add_argument("--full", action="store_true", help="the paper-sized split and the default model")
-    p.add_argument("--config", help="benchmark configuration (TOML: BenchConfig fields), over --quick or --full")
-    p.add_argument("--out", default="results", help="output directory (default: results/)")
-    p.add_argument("--data", help="an existing dataset directory (default: OUT/data, generated when missing)")
+    p.add_argument("--config", type=_file, help="benchmark configuration (TOML: BenchConfig fields), over --quick or --full")
+    p.add_argument("--out", type=_new_or_directory, default=Path("results"), help="output directory (default: results/)")
+    p.add_argument("--data", type=_new_or_directory,
+                   help="a dataset directory: used read-only when it is exactly the one this benchmark needs, generated "
+                        "when missing (default: OUT/data)")
     p.add_argument("--reuse", action="store_true",
                    help="keep the runs in OUT/runs that finished with the same configuration (resume, re-score)")
     _threads_argument(p)
@@ -404,17 +521,46 @@ def _glue_coordinates(argv: list[str]) -> list[str]:
     return out
 
 
+class _Interrupted(Exception):
+    """Ctrl-C, with what to do next."""
+
+
+#: Errors of the input, not of the program: one line, status 2.
+_KNOWN = (ConfigError, DatasetError, RunError, FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError)
+
+
+def _one_line(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}"
+    return " ".join(str(exc).split())
+
+
 def main(argv: list[str] | None = None) -> int:
+    from sim.generate import GenerationInterrupted
+
     parser = build_parser()
-    args = parser.parse_args(_glue_coordinates(sys.argv[1:] if argv is None else list(argv)))
-    if getattr(args, "max_reflections", 0) < 0:
-        parser.error("--max-reflections must be >= 0")
+    try:
+        args = parser.parse_args(_glue_coordinates(sys.argv[1:] if argv is None else list(argv)))
+    except SystemExit as exc:  # a usage error (its line is printed), --help or --version
+        return int(exc.code or 0)
     if getattr(args, "threads", None) is not None:
         import torch
 
         torch.set_num_threads(args.threads)
     try:
-        return args.func(args)
-    except (ConfigError, DatasetError, FileNotFoundError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        status = args.func(args)
+        sys.stdout.flush()
+        return status
+    except (GenerationInterrupted, _Interrupted) as exc:
+        print(f"interrupted: {_one_line(exc)}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # the reader went away (`| head`): nothing more to say, and nothing left to flush at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
+    except _KNOWN as exc:
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
         return 2

@@ -3,6 +3,7 @@
 ``train`` writes ``RUN/config.json``, ``RUN/metrics.jsonl`` (one line per epoch: losses and
 validation metrics) and ``RUN/best.pt`` (the state dict with the best validation macro-F1, its
 configuration and metrics; load it with :func:`load_run`, which uses ``weights_only=True``).
+A directory that already holds a run is refused unless forced (:mod:`nlos.checkpoint`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ from torch.utils.data import DataLoader
 
 from sim.dataset import DatasetError
 from sim.labels import N_CLASSES
-from sim.schema import Schema, from_dict, load_over, spec, to_dict
+from sim.schema import ConfigError, Schema, from_dict, load_over, spec, to_dict
+
+from .checkpoint import CHECKPOINT, RunError, claim_run, load_checkpoint, save_checkpoint
 
 from .bev import BevConfig
 from .data import DataConfig, FrameDataset, collate
@@ -171,30 +174,40 @@ def train(
     cfg: TrainConfig,
     progress=None,
     log=print,
+    force: bool = False,
 ) -> dict:
     """Train on the ``train`` split and keep the best model by held-out macro-F1.
 
+    Without held-out sequences (splits :data:`HELD_OUT`) the scores, and the choice of the best
+    epoch, are on the training frames; the log, the metrics and the summary say so
+    (``scored_on``).
+
     Args:
         data: a dataset spec (see :func:`nlos.datasets.open_dataset`) or sequences.
+        out: the run directory; one that already holds a run is refused unless ``force``.
         progress: wraps the per-epoch batch iterator (e.g. ``tqdm``), given ``total=`` and ``desc=``.
     Returns:
         summary: params, MACs per frame, seconds, best epoch and its held-out metrics.
     """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    claim_run(out, force)
     torch.manual_seed(cfg.seed)
     sequences = open_dataset(data) if not isinstance(data, list) else data
     train_seqs = [s for s in sequences if s.split in TRAIN_SPLITS]
     held_seqs = [s for s in sequences if s.split in HELD_OUT]
     if not train_seqs:
         raise DatasetError(f"{data}: no sequences in the training split {TRAIN_SPLITS}")
+    scored_on = "held-out frames" if held_seqs else "training frames"
     train_set = FrameDataset(train_seqs, cfg.data, use_camera=cfg.uses_camera, frame_stride=cfg.train_frame_stride)
     held_set = FrameDataset(held_seqs or train_seqs, cfg.data, use_camera=cfg.uses_camera)
     model = build_model(cfg)
     n_params = count_parameters(model)
     macs = macs_per_frame(model, collate([train_set[i] for i in range(min(2, len(train_set)))]))
     log(f"model: {n_params:,} parameters, {macs / 1e9:.2f} GMACs per frame; "
-        f"{len(train_set)} training frames, {len(held_set)} held-out frames")
+        f"{len(train_set)} training frames, {len(held_set)} {scored_on} scored after each epoch")
+    if not held_seqs:
+        log(f"no held-out split ({', '.join(HELD_OUT)}) in the data: every score below is on the training frames")
+    out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(to_dict(cfg), indent=1) + "\n")
     weights = _class_weights(train_seqs) if cfg.class_weighting else None
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -222,28 +235,37 @@ def train(
             metrics = evaluate_model(model, held_set, cfg.batch_size, cfg.eval_frame_stride)
             score = metrics["all"]["macro_f1"]
             record = {"epoch": epoch + 1, "seconds": time.perf_counter() - t0,
-                      "loss": {k: v / max(n, 1) for k, v in sums.items()}, "held_out": metrics}
+                      "loss": {k: v / max(n, 1) for k, v in sums.items()}, "held_out": metrics, "scored_on": scored_on}
             log_file.write(json.dumps(_jsonable(record)) + "\n")
             log_file.flush()
-            log(f"epoch {epoch + 1}: loss {record['loss']['total']:.3f}, held-out accuracy "
+            log(f"epoch {epoch + 1}: loss {record['loss']['total']:.3f}, {scored_on.removesuffix(' frames')} accuracy "
                 f"{metrics['all']['accuracy']:.3f}, macro-F1 {score:.3f}, surface IoU {metrics['all'].get('surface_iou', float('nan')):.3f}")
             if score > best:
                 best, best_epoch, best_metrics = score, epoch + 1, metrics
-                torch.save({"model": model.state_dict(), "config": to_dict(cfg), "epoch": epoch + 1,
-                            "metrics": _jsonable(metrics)}, out / "best.pt")
+                save_checkpoint(out / CHECKPOINT, {"model": model.state_dict(), "config": to_dict(cfg), "epoch": epoch + 1,
+                                                   "metrics": _jsonable(metrics), "scored_on": scored_on})
     return {"params": n_params, "macs_per_frame": int(macs), "train_seconds": time.perf_counter() - t0,
-            "best_epoch": best_epoch, "held_out": best_metrics}
+            "best_epoch": best_epoch, "held_out": best_metrics, "scored_on": scored_on}
 
 
 def load_run(run: str | Path) -> tuple[torch.nn.Module, TrainConfig, dict]:
-    """The best model of a run directory, its configuration and checkpoint metadata."""
-    path = Path(run) / "best.pt"
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no checkpoint (train first: nlos train --out {run})")
-    ckpt = torch.load(path, weights_only=True)
-    cfg = from_dict(TrainConfig, ckpt["config"], source=str(path))
+    """The best model of a run directory, its configuration and checkpoint metadata.
+
+    Raises:
+        RunError: no checkpoint, one that cannot be read safely, or one whose configuration or
+            weights do not fit this version's model.
+    """
+    path = Path(run) / CHECKPOINT
+    ckpt = load_checkpoint(path)
+    try:
+        cfg = from_dict(TrainConfig, ckpt["config"], source=f"{path} (its config)")
+    except ConfigError as exc:
+        raise RunError(str(exc)) from None
     model = build_model(cfg)
-    model.load_state_dict(ckpt["model"])
+    try:
+        model.load_state_dict(ckpt["model"])
+    except (RuntimeError, TypeError, AttributeError) as exc:
+        raise RunError(f"{path}: its weights do not fit the model of its configuration: {str(exc).splitlines()[0]}") from None
     return model.eval(), cfg, {k: v for k, v in ckpt.items() if k != "model"}
 
 

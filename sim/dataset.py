@@ -243,8 +243,9 @@ def write_manifest(out_dir: str | Path, header: Mapping[str, Any], entries: Iter
     return out
 
 
-def read_manifest(out_dir: str | Path) -> dict:
-    """Read and check ``manifest.json`` of a dataset directory."""
+def read_manifest(out_dir: str | Path, require_complete: bool = True) -> dict:
+    """Read and check ``manifest.json`` of a dataset directory; one whose generation has not
+    finished is an error unless ``require_complete`` is False."""
     path = Path(out_dir) / MANIFEST
     if not path.exists():
         raise DatasetError(f"{path}: file not found (is {out_dir} a dataset directory?)")
@@ -260,4 +261,7 @@ def read_manifest(out_dir: str | Path) -> dict:
         raise DatasetError(f"{path}: field 'version': this reader knows version {VERSION}, got {body.get('version')!r}")
     if not isinstance(body.get("scenarios"), list):
         raise DatasetError(f"{path}: field 'scenarios': expected a list")
+    if require_complete and body.get("complete") is False:
+        raise DatasetError(f"{path}: the generation is incomplete ({len(body['scenarios'])} of {body.get('total', '?')} "
+                           "scenarios); run the same nlos generate again to finish it")
     return body

@@ -2,36 +2,45 @@
 
 Scenario ``i`` of seed ``s`` draws every random number from generators seeded by ``(s, i, ...)``,
 so its file is the same whatever else is generated and however many worker processes share
-the work. A re-run resumes: scenarios whose file is complete and made with the same seed and
-configuration are kept.
+the work. A dataset directory is owned by its manifest (seed, configuration hash, plan): a
+re-run resumes, a longer plan grows the dataset, anything else is refused unless forced.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
+import math
 import multiprocessing
+import os
+import re
+import signal
+import socket
 import time
+from collections import deque
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator, Sequence
 
 import numpy as np
 
 from . import __version__
 from .actors import body_mesh, odometry
 from .camera import Appearance, Camera, CameraConfig, Lighting
-from .dataset import DatasetError, read_scenario, write_manifest, write_scenario
+from .dataset import MANIFEST, DatasetError, read_manifest, read_scenario, write_manifest, write_scenario
 from .lidar import Lidar, LidarConfig
 from .radar import KIND_NOISE
 from .labels import LABEL_NAMES, SEMANTIC_CLASSES
 from .raytrace import Kind
-from .scenario import PlannedScenario, SamplerConfig, ScenarioSpec, sample_scenario
+from .scenario import Plan, PlannedScenario, SamplerConfig, ScenarioSpec, sample_scenario
 from .scene import SceneSpec, layout_name
 from .schema import Schema, from_dict, load_toml, spec, to_dict
 from .simulator import SimulationConfig, Simulator
 
-__all__ = ["GenerationConfig", "load_generation_config", "config_hash", "simulate_scenario", "generate", "Summary"]
+__all__ = ["GenerationConfig", "load_generation_config", "config_hash", "simulate_scenario", "generate", "check_dataset",
+           "dataset_lock", "GenerationInterrupted", "Summary", "LOCK"]
 
 #: Depth is stored as millimetres in uint16 (0: no hit); farther hits saturate.
 DEPTH_SCALE = 1000.0
@@ -172,12 +181,40 @@ def _scenario_name(index: int) -> str:
     return f"scenario_{index:05d}.npz"
 
 
+_SCENARIO_FILE = re.compile(r"scenario_(\d{5,})\.npz")
+# temporary files of atomic writes (sim.dataset) whose writer died before renaming them
+_TEMPORARY_FILE = re.compile(r"\.(scenario_\d{5,}\.npz|manifest\.json)\.tmp-\d+")
+#: The lock file a generation holds in its dataset directory.
+LOCK = ".nlos-generate.lock"
+
+
 def _entry(meta: dict, name: str) -> dict:
     return {k: meta[k] for k in ("index", "split", "ego", "layout", "frames", "points")} | {"file": name}
 
 
-def _is_complete(path: Path, seed: int, digest: str) -> dict | None:
-    """The meta of an existing, readable file made with this seed and configuration, else None."""
+def _plan_identity(plan: Sequence[PlannedScenario]) -> dict:
+    """A :class:`Plan`'s identity, or an explicit list of entries as itself."""
+    if isinstance(plan, Plan):
+        return plan.identity()
+    return {"kind": "explicit", "scenarios": [dataclasses.asdict(p) for p in plan]}
+
+
+def _identity(seed: int, digest: str, plan: Sequence[PlannedScenario]) -> dict:
+    """What a dataset directory is: every file in it was made with this seed, configuration and plan."""
+    return {"seed": seed, "config_hash": digest, "plan": _plan_identity(plan)}
+
+
+def _planned(plan: Sequence[PlannedScenario]) -> Callable[[int], bool]:
+    """Whether a scenario index belongs to the plan (a :class:`Plan` holds ``0 .. len - 1``)."""
+    if isinstance(plan, Plan):
+        return lambda i: i < len(plan)
+    indices = {p.index for p in plan}
+    return indices.__contains__
+
+
+def _is_complete(path: Path, seed: int, digest: str, planned: PlannedScenario) -> dict | None:
+    """The meta of an existing, readable file made with this seed and configuration for this plan
+    entry (same index, ego condition, split and planned layout), else None."""
     if not path.exists():
         return None
     try:
@@ -185,7 +222,117 @@ def _is_complete(path: Path, seed: int, digest: str) -> dict | None:
             meta = f.meta
     except DatasetError:
         return None
-    return meta if meta.get("seed") == seed and meta.get("config_hash") == digest else None
+    same = (meta.get("seed") == seed and meta.get("config_hash") == digest and meta.get("index") == planned.index
+            and meta.get("ego") == planned.ego and meta.get("split") == planned.split
+            and planned.layout in (None, meta.get("layout")))
+    return meta if same else None
+
+
+class GenerationInterrupted(Exception):
+    """Ctrl-C stopped a generation: ``done`` of ``total`` scenarios are complete in ``out`` (only
+    complete files are left; running the same generation again resumes)."""
+
+    def __init__(self, out: Path, done: int, total: int):
+        super().__init__(f"{out}: interrupted with {done} of {total} scenarios complete; run the same command again to resume")
+        self.out, self.done, self.total = out, done, total
+
+
+def _lock_holder(path: Path) -> dict | None:
+    try:
+        holder = json.loads(path.read_text())
+        return holder if isinstance(holder, dict) else None
+    except (OSError, ValueError):
+        return None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+@contextmanager
+def dataset_lock(out: Path) -> Iterator[None]:
+    """Hold ``out/.nlos-generate.lock`` (exclusive creation) while writing into ``out``; a lock left
+    by a process that is gone (same host, no such pid) is taken over."""
+    path = out / LOCK
+    me = {"pid": os.getpid(), "host": socket.gethostname()}
+    for _ in range(2):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            holder = _lock_holder(path)
+            stale = holder is not None and holder.get("host") == me["host"] and not _alive(int(holder.get("pid", -1)))
+            if stale:
+                path.unlink(missing_ok=True)
+                continue
+            who = f"pid {holder.get('pid')} on {holder.get('host')}" if holder else "another process"
+            raise DatasetError(f"{out}: another generation ({who}) is writing into it; wait for it to finish, or remove "
+                               f"{path} if no such process runs") from None
+        except OSError as exc:
+            raise DatasetError(f"{out}: cannot write into the directory: {exc.strerror}") from None
+        with os.fdopen(fd, "w") as fh:
+            json.dump(me, fh)
+        break
+    try:
+        yield
+    finally:
+        path.unlink(missing_ok=True)
+
+
+def _ours(name: str, planned: Callable[[int], bool]) -> bool:
+    """Whether a file name is one a generation of these planned indices writes."""
+    m = _SCENARIO_FILE.fullmatch(name)
+    return name == MANIFEST or (m is not None and planned(int(m.group(1)))) or _TEMPORARY_FILE.fullmatch(name) is not None
+
+
+def _claim(out: Path, identity: dict, plan: Sequence[PlannedScenario]) -> str | None:
+    """Why ``out`` may not take a generation of ``identity`` and ``plan`` (None: it may)."""
+    names = sorted(p.name for p in out.iterdir() if p.name != LOCK)
+    if not names:
+        return None
+    if MANIFEST not in names:
+        return f"it holds files ({', '.join(names[:3])}{', ...' if len(names) > 3 else ''}) but no {MANIFEST}, so no dataset owns them"
+    try:
+        manifest = read_manifest(out, require_complete=False)
+    except DatasetError as exc:
+        return f"its {MANIFEST} is not one nlos generate wrote ({exc})"
+    differs = [f"{k} {manifest.get(k)!r} (this run: {v!r})" for k, v in identity.items() if manifest.get(k) != v]
+    if differs:
+        return "it was made with " + ", ".join(differs)
+    planned = int(manifest.get("total", len(manifest["scenarios"])))
+    if planned > len(plan):
+        return f"it holds a plan of {planned} scenarios and this one has {len(plan)} (the rest would be orphaned); plan {planned} or more"
+    unknown = [n for n in names if not _ours(n, _planned(plan))]
+    if unknown:
+        return f"it holds files its manifest does not know ({', '.join(unknown[:3])}{', ...' if len(unknown) > 3 else ''})"
+    return None
+
+
+def _clear(out: Path) -> None:
+    """Remove what a generation writes (scenario files, the manifest, temporary files); other
+    files are left alone."""
+    for p in out.iterdir():
+        if _SCENARIO_FILE.fullmatch(p.name) or p.name == MANIFEST or _TEMPORARY_FILE.fullmatch(p.name):
+            p.unlink()
+
+
+def check_dataset(out: str | Path, scenes: dict[str, SceneSpec], plan: Sequence[PlannedScenario], config: GenerationConfig,
+                  seed: int) -> None:
+    """Raise :class:`DatasetError` unless ``out`` is a complete dataset of exactly this plan, seed,
+    configuration and scenes (nothing is written)."""
+    out = Path(out)
+    manifest = read_manifest(out)
+    identity = _identity(seed, config_hash(config, scenes), plan)
+    differs = [f"{k} {manifest.get(k)!r} (needed: {v!r})" for k, v in identity.items() if manifest.get(k) != v]
+    if len(manifest["scenarios"]) != len(plan):
+        differs.append(f"{len(manifest['scenarios'])} scenarios (needed: {len(plan)})")
+    if differs:
+        raise DatasetError(f"{out}: not the dataset this run needs: it has " + ", ".join(differs))
 
 
 @dataclass(frozen=True)
@@ -202,6 +349,49 @@ def _run_job(job: _Job) -> dict:
     name = _scenario_name(job.plan.index)
     write_scenario(job.out / name, meta, arrays)
     return _entry(meta, name)
+
+
+def _quiet_worker() -> None:
+    # Ctrl-C reaches the whole process group: the parent alone handles it, and stops the workers
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _in_parallel(jobs: Iterator[_Job], workers: int) -> Iterator[dict]:
+    """Run jobs in ``workers`` processes, at most two per worker in flight (a lazy plan of any
+    size never queues up in memory); entries in submission order."""
+    pool = multiprocessing.get_context("fork").Pool(workers, initializer=_quiet_worker)
+    pending: deque = deque()
+    try:
+        for job in jobs:
+            pending.append(pool.apply_async(_run_job, (job,)))
+            while len(pending) >= 2 * workers:
+                yield pending.popleft().get()
+        while pending:
+            yield pending.popleft().get()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.close()
+        pool.join()
+
+
+class _Manifest:
+    """The dataset's manifest, rewritten (atomically) as scenarios complete: at most every few
+    seconds, and once more at the end with ``complete`` set."""
+
+    def __init__(self, out: Path, header: dict, entries: dict[int, dict]):
+        self.out, self.header, self.entries = out, header, entries
+        self.written = -math.inf
+
+    def add(self, entry: dict) -> None:
+        self.entries[entry["index"]] = entry
+        if time.monotonic() - self.written > 5.0:
+            self.write(complete=False)
+
+    def write(self, complete: bool) -> None:
+        write_manifest(self.out, {**self.header, "complete": complete}, self.entries.values())
+        self.written = time.monotonic()
 
 
 @dataclass(frozen=True)
@@ -225,51 +415,76 @@ class Summary:
 def generate(
     out: str | Path,
     scenes: dict[str, SceneSpec],
-    plan: list[PlannedScenario],
+    plan: Sequence[PlannedScenario],
     config: GenerationConfig,
     seed: int,
     workers: int = 1,
     progress: Callable | None = None,
     header: dict | None = None,
+    force: bool = False,
 ) -> Summary:
-    """Generate (or complete) a dataset directory.
+    """Generate (or complete, or grow) a dataset directory that this plan owns.
+
+    A directory belongs to its manifest: one holding another seed, configuration, plan or
+    unknown files is refused (:class:`DatasetError`) unless ``force``, which first removes its
+    dataset files (others are left alone). A plan longer than the directory's adds scenarios;
+    complete files of the same plan entries are kept. A lock file keeps other generations out.
+    Ctrl-C stops the workers, leaves only complete files and raises :class:`GenerationInterrupted`.
 
     Args:
         scenes: layouts by name (``"B1"``, ``"B2"``). plan: which scenarios to make.
-        progress: wraps the iterator of finished scenarios (e.g. ``tqdm``), given ``total=``.
+        progress: wraps the iterator over the plan's scenarios (e.g. ``tqdm``), given ``total=``.
         header: extra manifest fields (no timings or worker counts, to keep it reproducible).
     """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise DatasetError(f"{out}: not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DatasetError(f"{out}: cannot create the directory: {exc.strerror}") from None
     digest = config_hash(config, scenes)
+    identity = _identity(seed, digest, plan)
     t0 = time.perf_counter()
-    entries, todo, done = [], [], []
-    for p in plan:
-        meta = _is_complete(out / _scenario_name(p.index), seed, digest)
-        if meta is not None:
-            entries.append(_entry(meta, _scenario_name(p.index)))
-        else:
-            todo.append(_Job(p, scenes, config, seed, out))
-    skipped = len(entries)
-    wrap = progress or (lambda it, total: it)
-    if workers > 1 and len(todo) > 1:
-        with multiprocessing.get_context("fork").Pool(min(workers, len(todo))) as pool:
-            for entry in wrap(pool.imap_unordered(_run_job, todo), total=len(todo)):
+    with dataset_lock(out):
+        problem = _claim(out, identity, plan)
+        if problem and not force:
+            raise DatasetError(f"{out}: refusing to write into it: {problem}; use --force to replace its dataset files, "
+                               "or write to another --out")
+        if problem:
+            _clear(out)
+        for p in out.iterdir():
+            if _TEMPORARY_FILE.fullmatch(p.name):
+                p.unlink()
+        manifest = _Manifest(out, {**identity, "total": len(plan), "project_version": __version__, "config": to_dict(config),
+                                   "scenes": {k: to_dict(v) for k, v in sorted(scenes.items())}, **(header or {})}, {})
+        manifest.write(complete=False)
+        skipped, done = [0], []
+
+        def todo() -> Iterator[_Job]:
+            for p in plan:
+                meta = _is_complete(out / _scenario_name(p.index), seed, digest, p)
+                if meta is not None:
+                    manifest.entries[p.index] = _entry(meta, _scenario_name(p.index))
+                    skipped[0] += 1
+                else:
+                    yield _Job(p, scenes, config, seed, out)
+
+        results = _in_parallel(todo(), workers) if workers > 1 else map(_run_job, todo())
+        wrap = progress or (lambda it, total: it)
+        try:
+            for entry in wrap(results, total=len(plan)):
                 done.append(entry)
-    else:
-        for entry in wrap(map(_run_job, todo), total=len(todo)):
-            done.append(entry)
-    entries += done
-    write_manifest(
-        out,
-        {"seed": seed, "config_hash": digest, "project_version": __version__, "config": to_dict(config),
-         "scenes": {k: to_dict(v) for k, v in sorted(scenes.items())}, **(header or {})},
-        entries,
-    )
+                manifest.add(entry)
+        except KeyboardInterrupt:
+            manifest.write(complete=False)
+            raise GenerationInterrupted(out, len(manifest.entries), len(plan)) from None
+        manifest.write(complete=True)
+    entries = manifest.entries.values()
     return Summary(
         scenarios=len(plan),
-        generated=len(todo),
-        skipped=skipped,
+        generated=len(done),
+        skipped=skipped[0],
         frames=sum(e["frames"] for e in entries),
         points=sum(e["points"] for e in entries),
         generated_frames=sum(e["frames"] for e in done),

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +30,7 @@ __all__ = [
     "PAPER_SPLIT",
     "EGO_KINDS",
     "PlannedScenario",
+    "Plan",
     "split_plan",
     "sample_scenario",
     "demo_scenario",
@@ -139,63 +141,84 @@ class PlannedScenario:
     layout: str | None = None
 
 
-def split_plan(total: int | None = None, held_out_layouts: tuple[str, ...] = ()) -> list[PlannedScenario]:
-    """The paper's split (124 scenarios) or, for ``total``, the same proportions scaled.
+def _interleave(quotas: np.ndarray, first_each: bool = True) -> np.ndarray:
+    """A sequence of group indices holding each group ``quotas[g]`` times, ordered so that every
+    prefix is within about one of the proportional share (largest deficit first); with
+    ``first_each`` it opens with every group once, in order."""
+    head = np.arange(len(quotas)) if first_each else np.zeros(0, dtype=np.int64)
+    rest = quotas - (1 if first_each else 0)
+    order, picked, n = list(head), np.zeros(len(quotas)), rest.sum()
+    for k in range(int(n)):
+        g = int(np.argmax(rest * (k + 1) / n - picked))
+        picked[g] += 1
+        order.append(g)
+    return np.array(order, dtype=np.int64)
 
-    Every group keeps at least one scenario when ``total`` allows it; indices are consecutive.
-    ``held_out_layouts``: every held-out group (``val``, ``eval``) holds out each of these layouts
-    at least once, in the proportions of supp. Table 2 otherwise (moving scenarios from the same
-    ego condition's training group where needed), so that small plans score every layout.
+
+class Plan(Sequence):
+    """The paper's split (Sec. 5) as a lazy sequence of :class:`PlannedScenario`.
+
+    Scenario ``i`` depends on ``i`` alone, never on the total, so a longer plan extends a shorter
+    one: a dataset grows by adding scenarios. The 124 groups of :data:`PAPER_SPLIT` repeat in an
+    interleaved order (one of each group first, then the largest deficit), so any prefix holds
+    every group in about the paper's proportions and every 124 exactly. ``held_out_layouts``
+    plans the layout of each held-out scenario (``val``, ``eval``): each layout once, then in the
+    proportions of supp. Table 2, counted within its group; training scenarios draw theirs.
+    Entries are computed on demand: a plan of a billion scenarios costs nothing until iterated.
     """
-    counts = np.array([n for _, _, n in PAPER_SPLIT])
-    if total is not None:
-        if total < 1:
+
+    _GROUPS = _interleave(np.array([n for _, _, n in PAPER_SPLIT]))
+
+    def __init__(self, total: int | None = None, held_out_layouts: tuple[str, ...] = ()):
+        if total is not None and total < 1:
             raise ValueError(f"a plan needs at least one scenario, got {total}")
-        counts = _round_shares(counts / counts.sum() * total, total, 1 if total >= len(counts) else 0)
-    layouts: list[list[str | None]] = [[None] * int(n) for n in counts]
-    if held_out_layouts:
-        need = len(held_out_layouts)
-        for g, (ego, split, _) in enumerate(PAPER_SPLIT):
-            if split == "train":
-                continue
-            train = next(i for i, (e, s, _) in enumerate(PAPER_SPLIT) if e == ego and s == "train")
-            moved = min(max(0, need - counts[g]), max(0, counts[train] - 1))
-            counts[g] += moved
-            counts[train] -= moved
-            if counts[g] < need:
-                raise ValueError(f"{total} scenarios cannot hold out each of {held_out_layouts} in every held-out group")
-            layouts[train] = [None] * int(counts[train])
-            layouts[g] = _apportion(held_out_layouts, int(counts[g]))
-    plan, index = [], 0
-    for (ego, split, _), group in zip(PAPER_SPLIT, layouts):
-        for layout in group:
-            plan.append(PlannedScenario(index, ego, split, layout))
-            index += 1
-    return plan
+        self.total = len(self._GROUPS) if total is None else int(total)
+        self.held_out_layouts = tuple(held_out_layouts)
+        weights = np.array([sum(r[5] for r in PAPER_CONFIGURATIONS if r[0] == lay) for lay in self.held_out_layouts])
+        self._layouts = _interleave(np.where(weights > 0, weights, 1)) if self.held_out_layouts else None
+        # position of each pattern entry among the entries of its group: the j-th held-out of a group
+        self._rank = np.zeros(len(self._GROUPS), dtype=np.int64)
+        seen = np.zeros(len(PAPER_SPLIT), dtype=np.int64)
+        for k, g in enumerate(self._GROUPS):
+            self._rank[k] = seen[g]
+            seen[g] += 1
+        self._per_block = seen
+
+    def __len__(self) -> int:
+        return self.total
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(self.total))]
+        if not -self.total <= i < self.total:
+            raise IndexError(f"plan index {i} out of range for {self.total} scenarios")
+        i %= self.total
+        block, k = divmod(i, len(self._GROUPS))
+        g = int(self._GROUPS[k])
+        ego, split, _ = PAPER_SPLIT[g]
+        layout = None
+        if self._layouts is not None and split != "train":
+            j = block * int(self._per_block[g]) + int(self._rank[k])
+            layout = self.held_out_layouts[int(self._layouts[j % len(self._layouts)])]
+        return PlannedScenario(i, ego, split, layout)
+
+    def identity(self) -> dict:
+        """What decides each entry (the total aside): plans with equal identities agree on every
+        index they share."""
+        return {"kind": "paper-interleaved", "held_out_layouts": list(self.held_out_layouts)}
+
+    def __eq__(self, other) -> bool:
+        if isinstance(other, Plan):
+            return self.total == other.total and self.identity() == other.identity()
+        return list(self) == list(other) if isinstance(other, Sequence) else NotImplemented
+
+    def __repr__(self) -> str:
+        return f"Plan(total={self.total}, held_out_layouts={self.held_out_layouts})"
 
 
-def _round_shares(share: np.ndarray, n: int, minimum: int) -> np.ndarray:
-    """Integers near ``share`` that sum to ``n``, each at least ``minimum``: what rounding down
-    left over is handed out by the largest remainders (an excess is taken from the largest)."""
-    counts = np.maximum(np.floor(share).astype(int), minimum)
-    rest = share - counts
-    while counts.sum() < n:
-        i = int(np.argmax(rest))
-        counts[i] += 1
-        rest[i] = -1
-    while counts.sum() > n:
-        counts[int(np.argmax(counts))] -= 1
-    return counts
-
-
-def _apportion(layouts: tuple[str, ...], n: int) -> list[str]:
-    """``n`` layouts, each at least once, otherwise in their supp. Table 2 proportions, in the
-    order given."""
-    weight = np.array([sum(r[5] for r in PAPER_CONFIGURATIONS if r[0] == lay) for lay in layouts], dtype=float)
-    if not weight.any():
-        weight[:] = 1.0
-    counts = _round_shares(weight / weight.sum() * n, n, 1)
-    return [lay for lay, c in zip(layouts, counts) for _ in range(int(c))]
+def split_plan(total: int | None = None, held_out_layouts: tuple[str, ...] = ()) -> Plan:
+    """The paper's split: 124 scenarios, or ``total`` in the same proportions (see :class:`Plan`)."""
+    return Plan(total, held_out_layouts)
 
 
 def _jitter_scene(base: SceneSpec, cfg: JitterConfig, rng: np.random.Generator) -> SceneSpec:

@@ -7,7 +7,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sim.generate import GenerationConfig
-from sim.scenario import split_plan
 from sim.schema import FieldError, Schema, load_over, spec
 
 from ..baselines.park import ParkConfig
@@ -22,9 +21,9 @@ __all__ = ["BenchConfig", "QUICK_BENCH", "FULL_BENCH", "load_bench_config"]
 class BenchConfig(Schema):
     """One benchmark run.
 
-    ``scenarios``: how many to generate (None: the paper's 124); ``held_out_layouts``: layouts
-    every held-out group scores at least once (empty: the layouts fall as the sampler draws
-    them); the learned baselines and the ablations train with their own epochs and frame strides,
+    ``scenarios``: how many to generate (None: the paper's 124); ``held_out_layouts``: the layouts
+    planned for the held-out scenarios, each once and then in supp. Table 2 proportions within
+    each held-out group (:class:`sim.scenario.Plan`; empty: drawn like the training ones); the learned baselines and the ablations train with their own epochs and frame strides,
     the ablations with ``ablation_model`` (default: the main configuration) as the paper's
     simplified setup; ``gate``: matching distance (m) of the localization; ``min_points``: a
     pedestrian is scored in a frame when the radar returned at least this many points from it
@@ -60,17 +59,11 @@ class BenchConfig(Schema):
                                  f"cover the radar's field of view ({radar.max_range:.2f} m, +/-{radar.fov_deg} deg)")
         if len(set(self.held_out_layouts)) != len(self.held_out_layouts) or not set(self.held_out_layouts) <= {"B1", "B2"}:
             raise FieldError("held_out_layouts", f"expected distinct layouts among 'B1', 'B2', got {list(self.held_out_layouts)}")
-        try:
-            split_plan(self.scenarios, self.held_out_layouts)
-        except ValueError as exc:
-            raise FieldError("scenarios", f"{exc} (more scenarios, or held_out_layouts = [])") from None
 
 
 QUICK_BENCH = BenchConfig()
 FULL_BENCH = BenchConfig(
     scenarios=None,
-    # the paper-sized run keeps the split its published figures were made with
-    held_out_layouts=(),
     train=dataclasses.replace(TrainConfig(), epochs=4, train_frame_stride=4, eval_frame_stride=2),
     baseline_epochs=3,
     baseline_frame_stride=4,

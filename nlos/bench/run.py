@@ -12,7 +12,8 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from sim.generate import generate
+from sim.dataset import MANIFEST, read_manifest
+from sim.generate import check_dataset, generate
 from sim.scenario import EGO_KINDS, split_plan
 from sim.scene import scenes_by_layout
 from sim.stats import realism_report
@@ -25,7 +26,10 @@ from .localize import localize
 from .report import summary, write_tables
 from .runs import Fitted, Runs, data_fingerprint
 
-__all__ = ["run_bench", "training_runs", "estimate_minutes"]
+__all__ = ["run_bench", "training_runs", "estimate_minutes", "CREATED_BY"]
+
+#: The manifest's ``created_by`` of datasets the bench generates (it writes into no other).
+CREATED_BY = "nlos bench"
 
 #: Rough costs on a quiet 2-core CPU, from the stage times of a full run: seconds per generated
 #: frame (two workers), per training run, per frame and epoch (training frames and the held-out
@@ -71,14 +75,15 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
               reuse: bool = False) -> dict:
     """The whole evaluation; returns the summary (also written to ``out/summary.json``).
 
-    ``data``: an existing dataset directory (default ``out/data``, generated when missing).
+    ``data``: a dataset directory (default ``out/data``). The bench generates into a directory it
+    created (or a new one) and resumes there; any other dataset it only reads, and only if it is
+    exactly the one this configuration needs (:func:`sim.generate.check_dataset`).
     ``progress``: wraps iterables (``progress(it, total=, desc=)``, e.g. ``tqdm``); the outermost
     one goes over the stages. ``reuse``: runs under ``out/runs`` that finished with the same
     configuration on the same data (manifest) are loaded instead of trained again (an
     interrupted bench resumes; changed scoring re-runs in minutes).
     """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     wrap = progress or (lambda it, total, desc: it)
     t_start = time.perf_counter()
     data = Path(data) if data is not None else out / "data"
@@ -86,7 +91,12 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
     plan = split_plan(cfg.scenarios, cfg.held_out_layouts)
     frames_per = round(cfg.generation.sampler.duration * cfg.generation.simulation.radar.frame_rate_hz)
     held_frames = frames_per * sum(p.split in HELD_OUT for p in plan)
-    existing = len(json.loads((data / "manifest.json").read_text()).get("scenarios", [])) if (data / "manifest.json").exists() else 0
+    manifest = read_manifest(data, require_complete=False) if (data / MANIFEST).exists() else None
+    foreign = manifest is not None and manifest.get("created_by") != CREATED_BY
+    if foreign:
+        check_dataset(data, scenes, plan, cfg.generation, cfg.seed)
+    existing = len(manifest["scenarios"]) if manifest is not None else 0
+    out.mkdir(parents=True, exist_ok=True)
     runs = training_runs(cfg)
     minutes = estimate_minutes(cfg, frames_per * len(plan), held_frames, frames_per * max(0, len(plan) - existing))
     log(f"nlos bench: {len(plan)} scenarios ({sum(p.split in HELD_OUT for p in plan)} held out) -> {len(runs)} trainings "
@@ -105,9 +115,12 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
         return step
 
     def make_data() -> None:
-        gen = generate(data, scenes, plan, cfg.generation, cfg.seed, workers=cfg.workers,
-                       progress=lambda it, total: wrap(it, total=total, desc="generate"))
-        log(f"data: {data} ({gen.scenarios} scenarios, {gen.generated} generated, {gen.frames} frames)")
+        if foreign:
+            log(f"data: {data} (read only: made elsewhere with this plan, seed and configuration)")
+        else:
+            gen = generate(data, scenes, plan, cfg.generation, cfg.seed, workers=cfg.workers, header={"created_by": CREATED_BY},
+                           progress=lambda it, total: wrap(it, total=total, desc="generate"))
+            log(f"data: {data} ({gen.scenarios} scenarios, {gen.generated} generated, {gen.frames} frames)")
         state["sequences"] = sequences = open_dataset(data)
         state["held"] = [s for s in sequences if s.split in HELD_OUT]
         state["runs"] = Runs(out / "runs", sequences, data_fingerprint(data), reuse, wrap, log)

@@ -14,6 +14,7 @@ import torch
 
 from sim.schema import to_dict
 
+from ..checkpoint import CHECKPOINT, RunError, load_checkpoint
 from ..data import FrameDataset, collate
 from ..datasets import Sequence
 from ..model import count_parameters, macs_per_frame
@@ -43,10 +44,13 @@ def finished(run: Path, cfg: TrainConfig, data: str) -> bool:
         epochs = sum(1 for line in (run / "metrics.jsonl").read_text().splitlines() if line.strip())
     except (OSError, ValueError):
         return False
-    if not (same and epochs == cfg.epochs and (run / "best.pt").exists()):
+    if not (same and epochs == cfg.epochs and (run / CHECKPOINT).exists()):
         return False
     # the checkpoint itself must come from this configuration (a retraining may have died early)
-    saved = torch.load(run / "best.pt", weights_only=True).get("config")
+    try:
+        saved = load_checkpoint(run / CHECKPOINT, required=("config",))["config"]
+    except RunError:
+        return False
     return json.loads(json.dumps(saved)) == json.loads(json.dumps(to_dict(cfg)))
 
 
@@ -82,9 +86,10 @@ class Runs:
             macs = macs_per_frame(model, collate([train_set[i] for i in range(min(2, len(train_set)))]))
             self.log(f"[{name}] reusing the finished run {run} (best epoch {meta['epoch']})")
         else:
+            # the bench owns its runs: one not reused is trained again in place
             summary = train(self.sequences, run, cfg,
                             progress=lambda it, total, desc: self.progress(it, total=total, desc=f"{name} {desc}"),
-                            log=lambda msg: self.log(f"[{name}] {msg}"))
+                            log=lambda msg: self.log(f"[{name}] {msg}"), force=True)
             (run / "data.txt").write_text(self.fingerprint)
             model, loaded, _ = load_run(run)
             held_out, params, macs = summary["held_out"], summary["params"], summary["macs_per_frame"]

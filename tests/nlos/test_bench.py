@@ -95,9 +95,6 @@ def test_bench_config_rules_run_in_code_and_in_files(tmp_path):
     with pytest.raises(FieldError, match="cover the radar"):
         # 512 bins of 7 cm reach 35.8 m: beyond the default grid
         BenchConfig(generation=dataclasses.replace(GenerationConfig(), simulation=SimulationConfig(radar=RadarConfig(range_bins=512))))
-    with pytest.raises(FieldError, match="scenarios"):
-        BenchConfig(scenarios=5)
-    assert BenchConfig(scenarios=5, held_out_layouts=()).scenarios == 5
     path = tmp_path / "bench.toml"
     path.write_text("scenarios = 8\ngate = 1.5\n[train]\nepochs = 2\n")
     cfg = load_bench_config(path)

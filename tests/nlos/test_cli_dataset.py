@@ -16,14 +16,14 @@ from conftest import SCENES
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
-    """Two 3-frame scenarios generated through the command line: (directory, stdout)."""
+    """Four 3-frame scenarios (one of each split group) generated through the command line: (directory, stdout)."""
     root = tmp_path_factory.mktemp("cli")
     cfg = root / "tiny.toml"
     cfg.write_text("[sampler]\nduration = 0.3\n\n[camera]\nwidth = 32\nheight = 16\n")
     out = root / "data"
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        rc = main(["generate", "--out", str(out), "--scenarios", "2", "--seed", "1", "--config", str(cfg),
+        rc = main(["generate", "--out", str(out), "--scenarios", "4", "--seed", "1", "--config", str(cfg),
                    "--scenes", str(SCENES / "b1.toml"), str(SCENES / "b2.toml")])
     assert rc == 0
     return out, buf.getvalue()
@@ -31,14 +31,14 @@ def dataset(tmp_path_factory):
 
 def test_generate_writes_manifest_and_files(dataset):
     out, stdout = dataset
-    assert sorted(p.name for p in out.iterdir()) == ["manifest.json", "scenario_00000.npz", "scenario_00001.npz"]
+    assert sorted(p.name for p in out.iterdir()) == ["manifest.json"] + [f"scenario_0000{i}.npz" for i in range(4)]
     assert "frames/s" in stdout
-    assert "2 scenarios (2 generated, 0 already complete)" in stdout
-    assert "6 frames" in stdout  # 2 scenarios x 3 frames at 10 Hz
+    assert "4 scenarios (4 generated, 0 already complete)" in stdout
+    assert "12 frames" in stdout  # 4 scenarios x 3 frames at 10 Hz
     man = json.loads((out / "manifest.json").read_text())
     assert man["seed"] == 1 and man["config"]["sampler"]["duration"] == 0.3
     assert man["config"]["camera"]["width"] == 32 and man["config"]["camera"]["height"] == 16
-    assert [e["frames"] for e in man["scenarios"]] == [3, 3]
+    assert [e["frames"] for e in man["scenarios"]] == [3, 3, 3, 3]
     assert {e["ego"] for e in man["scenarios"]} == {"static", "dynamic"}
 
 
@@ -47,9 +47,9 @@ def test_generate_again_resumes(dataset, capsys, tmp_path):
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     cfg = tmp_path / "tiny.toml"
     cfg.write_text("[sampler]\nduration = 0.3\n\n[camera]\nwidth = 32\nheight = 16\n")
-    assert main(["generate", "--out", str(out), "--scenarios", "2", "--seed", "1", "--config", str(cfg),
+    assert main(["generate", "--out", str(out), "--scenarios", "4", "--seed", "1", "--config", str(cfg),
                  "--scenes", str(SCENES / "b1.toml"), str(SCENES / "b2.toml")]) == 0
-    assert "(0 generated, 2 already complete)" in capsys.readouterr().out
+    assert "(0 generated, 4 already complete)" in capsys.readouterr().out
     # the same configuration from another file: nothing changes, the manifest included
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
@@ -67,8 +67,8 @@ def test_stats_json(dataset, capsys):
     assert set(r["clutter_ratio"]) == {"static", "dynamic"}
     assert all(0.0 <= v <= 1.0 for v in r["clutter_ratio"].values())
     man = json.loads((out / "manifest.json").read_text())
-    assert r["frames"] == 6 and r["points"] == sum(e["points"] for e in man["scenarios"])
-    assert r["points_per_frame"] == pytest.approx(r["points"] / 6)
+    assert r["frames"] == 12 and r["points"] == sum(e["points"] for e in man["scenarios"])
+    assert r["points_per_frame"] == pytest.approx(r["points"] / 12)
     for v in r["surface_coverage"].values():
         assert math.isnan(v) or 0.0 <= v <= 1.0
 

@@ -43,7 +43,10 @@ def test_ablate_table4_runs_every_variant(tiny_dataset, tiny_config, tmp_path, c
 
 def test_evaluate_without_a_run_is_a_clear_error(tiny_dataset, tmp_path, capsys):
     assert main(["evaluate", "--run", str(tmp_path / "nothing"), "--data", str(tiny_dataset)]) == 2
-    assert "best.pt" in capsys.readouterr().err
+    assert "nothing: no such directory" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["evaluate", "--run", str(tmp_path / "empty"), "--data", str(tiny_dataset)]) == 2
+    assert "best.pt: no checkpoint" in capsys.readouterr().err
 
 
 def test_bad_training_config_names_the_field(tiny_dataset, tmp_path, capsys):

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from sim.camera import CameraConfig
-from sim.dataset import read_manifest, read_scenario
+from sim.dataset import DatasetError, read_manifest, read_scenario
 from sim.generate import GenerationConfig, generate
 from sim.lidar import LidarConfig
 from sim.scenario import PlannedScenario, SamplerConfig, split_plan
@@ -103,12 +103,21 @@ def test_resume_regenerates_a_file_with_flipped_bytes(tmp_path, scenes, full):
     assert _bytes(out) == files
 
 
-def test_a_changed_configuration_regenerates_everything(tmp_path, scenes, full):
+def _hashes(d):
+    import hashlib
+
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(d.iterdir())}
+
+
+def test_a_changed_configuration_is_refused_and_forced_regenerates_everything(tmp_path, scenes, full):
     src, _, files = full
     out = tmp_path / "d"
     shutil.copytree(src, out)
     changed = dataclasses.replace(TINY, camera_enabled=False)
-    summary = generate(out, scenes, split_plan(3), changed, seed=5)
+    with pytest.raises(DatasetError, match="config_hash.*--force"):
+        generate(out, scenes, split_plan(3), changed, seed=5)
+    assert _bytes(out) == files
+    summary = generate(out, scenes, split_plan(3), changed, seed=5, force=True)
     assert (summary.generated, summary.skipped) == (3, 0)
     new = _bytes(out)
     for name in NAMES:
@@ -118,19 +127,115 @@ def test_a_changed_configuration_regenerates_everything(tmp_path, scenes, full):
     assert read_manifest(out)["config_hash"] != read_manifest(src)["config_hash"]
 
 
-def test_another_seed_gives_other_files_and_regenerates_everything(tmp_path, scenes, full):
+def test_another_seed_is_refused_and_forced_gives_other_files(tmp_path, scenes, full):
     src, _, files = full
     out = tmp_path / "d"
     shutil.copytree(src, out)
-    summary = generate(out, scenes, split_plan(3), TINY, seed=7)
+    with pytest.raises(DatasetError, match="seed 5 \\(this run: 7\\)"):
+        generate(out, scenes, split_plan(3), TINY, seed=7)
+    assert _bytes(out) == files
+    summary = generate(out, scenes, split_plan(3), TINY, seed=7, force=True)
     assert (summary.generated, summary.skipped) == (3, 0)
     other = _bytes(out)
     assert sorted(other) == sorted(files)
     for name in files:
         assert other[name] != files[name], name
-    for name in NAMES:
-        with read_scenario(out / name) as f:
-            assert f.meta["seed"] == 7
+
+
+def test_a_grown_plan_equals_a_fresh_run_of_it(tmp_path, scenes, full):
+    _, _, files = full
+    out = tmp_path / "d"
+    first = generate(out, scenes, split_plan(1), TINY, seed=5)
+    assert first.generated == 1
+    before = (out / NAMES[0]).read_bytes()
+    summary = generate(out, scenes, split_plan(3), TINY, seed=5)
+    assert (summary.generated, summary.skipped) == (2, 1)
+    assert (out / NAMES[0]).read_bytes() == before
+    assert _bytes(out) == files
+
+
+def test_a_smaller_plan_is_refused(tmp_path, scenes, full):
+    src, _, files = full
+    out = tmp_path / "d"
+    shutil.copytree(src, out)
+    with pytest.raises(DatasetError, match="plan of 3 scenarios.*orphaned"):
+        generate(out, scenes, split_plan(2), TINY, seed=5)
+    assert _bytes(out) == files
+
+
+@pytest.mark.parametrize("stray", [
+    {"manifest.json": b'{"schema": "somebody-else"}'},
+    {"scenario_00000.npz": b"not ours"},
+    {"notes.txt": b"keep me"},
+])
+def test_a_directory_the_dataset_does_not_own_is_refused(tmp_path, scenes, stray):
+    for name, data in stray.items():
+        (tmp_path / name).write_bytes(data)
+    before = _hashes(tmp_path)
+    with pytest.raises(DatasetError, match="refusing to write.*--force"):
+        generate(tmp_path, scenes, split_plan(1), TINY, seed=5)
+    assert _hashes(tmp_path) == before
+
+
+def test_force_keeps_files_that_are_not_the_datasets(tmp_path, scenes):
+    (tmp_path / "notes.txt").write_text("keep me")
+    (tmp_path / "scenario_00007.npz").write_bytes(b"stale")
+    generate(tmp_path, scenes, split_plan(1), TINY, seed=5, force=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["manifest.json", "notes.txt", "scenario_00000.npz"]
+
+
+def test_unknown_files_beside_a_dataset_are_refused(tmp_path, scenes, full):
+    src, _, _ = full
+    out = tmp_path / "d"
+    shutil.copytree(src, out)
+    (out / "scenario_00009.npz").write_bytes(b"orphan")
+    with pytest.raises(DatasetError, match="does not know.*scenario_00009"):
+        generate(out, scenes, split_plan(3), TINY, seed=5)
+
+
+def test_a_second_writer_is_refused_and_a_stale_lock_taken_over(tmp_path, scenes):
+    import json
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    from sim.generate import LOCK
+
+    lock = tmp_path / LOCK
+    lock.write_text(json.dumps({"pid": os.getppid(), "host": socket.gethostname()}))
+    with pytest.raises(DatasetError, match=f"another generation \\(pid {os.getppid()}"):
+        generate(tmp_path, scenes, split_plan(1), TINY, seed=5)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [LOCK]
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True).stdout
+    lock.write_text(json.dumps({"pid": int(gone), "host": socket.gethostname()}))
+    generate(tmp_path, scenes, split_plan(1), TINY, seed=5)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["manifest.json", "scenario_00000.npz"]
+
+
+def test_an_incomplete_dataset_is_not_read(tmp_path, scenes, full):
+    import json
+
+    src, _, _ = full
+    out = tmp_path / "d"
+    shutil.copytree(src, out)
+    body = json.loads((out / "manifest.json").read_text())
+    (out / "manifest.json").write_text(json.dumps({**body, "complete": False, "scenarios": body["scenarios"][:2]}))
+    with pytest.raises(DatasetError, match="incomplete \\(2 of 3 scenarios\\)"):
+        read_manifest(out)
+    assert generate(out, scenes, split_plan(3), TINY, seed=5).generated == 0
+    assert read_manifest(out)["complete"] is True
+
+
+def test_check_dataset_names_what_differs(full, scenes):
+    from sim.generate import check_dataset
+
+    out, _, _ = full
+    check_dataset(out, scenes, split_plan(3), TINY, 5)
+    with pytest.raises(DatasetError, match="seed 5 \\(needed: 0\\)"):
+        check_dataset(out, scenes, split_plan(3), TINY, 0)
+    with pytest.raises(DatasetError, match="3 scenarios \\(needed: 4\\)"):
+        check_dataset(out, scenes, split_plan(4), TINY, 5)
 
 
 # --- contents ------------------------------------------------------------------------------------

@@ -44,70 +44,78 @@ def _row(s: ScenarioSpec):
 # --- split plan ------------------------------------------------------------------------------------
 
 
+PAPER = {("static", "train"): 44, ("static", "val"): 13, ("dynamic", "train"): 57, ("dynamic", "eval"): 10}
+
+
 def test_paper_split():
     plan = split_plan()
     assert len(plan) == 124
     assert [p.index for p in plan] == list(range(124))
-    groups = Counter((p.ego, p.split) for p in plan)
-    assert groups == {("static", "train"): 44, ("static", "val"): 13, ("dynamic", "train"): 57, ("dynamic", "eval"): 10}
-    # groups are contiguous, in this order
-    order = [(p.ego, p.split) for p in plan]
-    assert order == [("static", "train")] * 44 + [("static", "val")] * 13 + [("dynamic", "train")] * 57 + [("dynamic", "eval")] * 10
+    assert Counter((p.ego, p.split) for p in plan) == PAPER
+    # one of each group first, so that any plan of four or more trains and scores both conditions
+    assert [(p.ego, p.split) for p in plan[:4]] == list(PAPER)
 
 
-def test_scaled_split_keeps_the_proportions_exactly_when_they_divide():
+def test_scaled_split_keeps_the_proportions_exactly_at_multiples_of_124():
     groups = Counter((p.ego, p.split) for p in split_plan(248))
-    assert groups == {("static", "train"): 88, ("static", "val"): 26, ("dynamic", "train"): 114, ("dynamic", "eval"): 20}
+    assert groups == {g: 2 * n for g, n in PAPER.items()}
 
 
-@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 10, 37, 123, 125, 500])
-def test_scaled_split_totals_and_proportions(n):
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 10, 37, 123, 125, 500, 5000])
+def test_every_prefix_keeps_the_proportions(n):
     plan = split_plan(n)
     assert len(plan) == n
     assert [p.index for p in plan] == list(range(n))
     groups = Counter((p.ego, p.split) for p in plan)
-    paper = {("static", "train"): 44, ("static", "val"): 13, ("dynamic", "train"): 57, ("dynamic", "eval"): 10}
-    assert set(groups) <= set(paper)
+    assert set(groups) <= set(PAPER)
     if n >= 4:
-        assert set(groups) == set(paper)  # every group keeps at least one scenario
-    if n >= 10:
-        for g, c in paper.items():
-            assert abs(groups[g] - c / 124 * n) < 1, (n, g, groups[g])
+        assert set(groups) == set(PAPER)  # every group keeps at least one scenario
+    for g, c in PAPER.items():
+        # the opening one-of-each shifts a prefix by at most about one scenario per group
+        assert abs(groups[g] - c / 124 * n) < 2, (n, g, groups[g])
 
 
-def test_split_of_37_by_largest_remainder():
-    # shares 13.13, 3.88, 17.01, 2.98: floors 13, 3, 17, 2 and the two largest remainders get one more
-    groups = Counter((p.ego, p.split) for p in split_plan(37))
-    assert [groups[g] for g in [("static", "train"), ("static", "val"), ("dynamic", "train"), ("dynamic", "eval")]] == [13, 4, 17, 3]
+def test_a_longer_plan_extends_a_shorter_one():
+    for small, large in ((1, 2), (16, 17), (37, 500), (124, 125)):
+        assert list(split_plan(large))[:small] == list(split_plan(small))
+    assert list(split_plan(500, ("B1", "B2")))[:16] == list(split_plan(16, ("B1", "B2")))
 
 
-def test_split_of_one_is_the_largest_group():
-    assert split_plan(1) == [PlannedScenario(0, "dynamic", "train")]
+def test_a_huge_plan_is_lazy():
+    plan = split_plan(10**9)
+    assert len(plan) == 10**9
+    # the groups repeat every 124 scenarios
+    ref = split_plan()[(10**9 - 1) % 124]
+    assert (plan[-1].index, plan[-1].ego, plan[-1].split) == (10**9 - 1, ref.ego, ref.split)
+    with pytest.raises(IndexError):
+        plan[10**9]
 
 
-@pytest.mark.parametrize("n", [6, 16, 40, None])
+def test_split_of_one_is_the_first_group():
+    assert list(split_plan(1)) == [PlannedScenario(0, "static", "train")]
+
+
+def test_empty_split_is_an_error():
+    with pytest.raises(ValueError):
+        split_plan(0)
+
+
+@pytest.mark.parametrize("n", [16, 40, None])
 def test_held_out_layouts_are_each_held_out_in_every_held_out_group(n):
     plan = split_plan(n, ("B1", "B2"))
-    assert len(plan) == (124 if n is None else n) and [p.index for p in plan] == list(range(len(plan)))
+    assert [(p.ego, p.split) for p in plan] == [(p.ego, p.split) for p in split_plan(n)]
     for ego, split in (("static", "val"), ("dynamic", "eval")):
         layouts = Counter(p.layout for p in plan if (p.ego, p.split) == (ego, split))
         assert layouts["B1"] >= 1 and layouts["B2"] >= 1 and None not in layouts
-        # otherwise in the proportions of supp. Table 2 (B1 95 : B2 25)
+        # after one each, in the proportions of supp. Table 2 (B1 95 : B2 25)
         held = sum(layouts.values())
-        assert abs(layouts["B2"] - max(1.0, 25 / 120 * held)) < 1
+        assert abs(layouts["B2"] - (1 + 24 / 118 * (held - 2))) < 1.5, layouts
     assert all(p.layout is None for p in plan if p.split == "train")
-    # the ego conditions keep their sizes: scenarios move within a condition only
-    assert Counter(p.ego for p in plan) == Counter(p.ego for p in split_plan(n))
 
 
-def test_sixteen_scenarios_hold_out_both_layouts_twice():
-    held = [(p.ego, p.split, p.layout) for p in split_plan(16, ("B1", "B2")) if p.split != "train"]
-    assert held == [("static", "val", "B1"), ("static", "val", "B2"), ("dynamic", "eval", "B1"), ("dynamic", "eval", "B2")]
-
-
-def test_too_few_scenarios_to_hold_out_every_layout_is_an_error():
-    with pytest.raises(ValueError, match="cannot hold out"):
-        split_plan(5, ("B1", "B2"))
+def test_sixteen_scenarios_hold_out_both_layouts_in_both_conditions():
+    held = sorted((p.ego, p.layout) for p in split_plan(16, ("B1", "B2")) if p.split != "train")
+    assert held == [("dynamic", "B1"), ("dynamic", "B2"), ("static", "B1"), ("static", "B2")]
 
 
 def test_a_planned_layout_is_the_sampled_one(b1, b2):
@@ -118,11 +126,6 @@ def test_a_planned_layout_is_the_sampled_one(b1, b2):
             assert _row(s)[0] == layout
     with pytest.raises(ValueError, match="layout"):
         sample_scenario({"B1": b1.spec}, "static", SamplerConfig(), np.random.default_rng(0), layout="B2")
-
-
-def test_empty_split_is_an_error():
-    with pytest.raises(ValueError):
-        split_plan(0)
 
 
 # --- configurations ------------------------------------------------------------------------------------

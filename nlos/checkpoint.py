@@ -1,0 +1,77 @@
+"""Run directories and their checkpoints: who may write a run, how a checkpoint is saved and read.
+
+A run directory (``nlos train --out RUN``) holds ``config.json``, ``metrics.jsonl`` and
+``best.pt``. Checkpoints are written atomically (a temporary file renamed into place) and read
+with ``torch.load(..., weights_only=True)`` only: a file that cannot be read that way is refused
+with :class:`RunError`, never loaded unsafely.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+__all__ = ["RunError", "RUN_FILES", "CHECKPOINT", "claim_run", "save_checkpoint", "load_checkpoint"]
+
+CHECKPOINT = "best.pt"
+#: What a training run writes into its directory.
+RUN_FILES = ("config.json", "metrics.jsonl", CHECKPOINT)
+
+
+class RunError(ValueError):
+    """A run directory or checkpoint that cannot be used; the message names the file and why."""
+
+
+def claim_run(out: str | Path, force: bool = False) -> None:
+    """Refuse to train into ``out`` when it already holds a run, unless ``force`` (replace it)."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise RunError(f"{out}: not a directory")
+    present = [name for name in RUN_FILES if (out / name).exists()]
+    if present and not force:
+        raise RunError(f"{out}: already holds a run ({', '.join(present)}); use --force to replace it, "
+                       "or write to another --out")
+
+
+def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
+    """``torch.save`` through a temporary file, so an interruption never leaves half a checkpoint."""
+    import torch
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        torch.save(payload, tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def load_checkpoint(path: str | Path, required: tuple[str, ...] = ("model", "config")) -> dict[str, Any]:
+    """A checkpoint written by :func:`save_checkpoint` (tensors, numbers, strings, containers only),
+    with the ``required`` keys; anything else raises :class:`RunError` naming the file."""
+    import pickle
+    import warnings
+    import zipfile
+
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise RunError(f"{path}: no checkpoint (train first: nlos train --out {path.parent})")
+    try:
+        with warnings.catch_warnings():
+            # the safe unpickler's notes on foreign pickles: the error below says what is wrong
+            warnings.simplefilter("ignore")
+            ckpt = torch.load(path, weights_only=True)
+    except (pickle.UnpicklingError, EOFError, RuntimeError, zipfile.BadZipFile, ValueError, OSError) as exc:
+        # torch's message suggests loading with weights_only=False, which is never safe for a file of unknown origin
+        kind = "is damaged or holds objects other than tensors and plain values" if isinstance(exc, pickle.UnpicklingError) \
+            else "is empty, truncated or not a torch checkpoint"
+        raise RunError(f"{path}: cannot be read as a checkpoint: it {kind} ({type(exc).__name__})") from None
+    if not isinstance(ckpt, dict):
+        raise RunError(f"{path}: expected a checkpoint dictionary, got {type(ckpt).__name__}")
+    missing = [k for k in required if k not in ckpt]
+    if missing:
+        raise RunError(f"{path}: field {missing[0]!r} is missing: not a checkpoint of nlos train")
+    return ckpt
