@@ -1,8 +1,8 @@
 """Physics-guided ray tracing (paper Sec. 4.5): from point classes and a surface map to pedestrians.
 
-(i) Path-wise clustering (Eq. 15): DBSCAN on the 1st- and 3rd-bounce points. (ii) Ray-guided
-reflector search (Eq. 16): candidates along the ray from the radar to each 3rd-bounce cluster
-centre are scored on the surface map; each candidate's reflector line follows the map's local
+(i) Path-wise clustering (Eq. 15): DBSCAN (:mod:`nlos.clustering`) on the 1st- and 3rd-bounce
+points. (ii) Ray-guided reflector search (Eq. 16): candidates along the ray from the radar to each
+3rd-bounce cluster centre are scored on the surface map; each candidate's reflector line follows the map's local
 ridge (structure tensor), and the candidate whose line collects the most surface evidence is the
 reflector ``(c, n)``. (iii) Geometric mirroring (Eq. 17) and the final set (Eq. 18) with adjacent
 candidates merged. With known walls instead of a map (:func:`trace_with_walls`, supp. Table 7) the
@@ -16,12 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.ndimage import gaussian_filter, map_coordinates
-from sklearn.cluster import DBSCAN
 
 from sim.geometry import first_crossing
 from sim.schema import Schema, spec
 
 from .bev import BevConfig
+from .clustering import dbscan
 
 __all__ = ["TracerConfig", "Estimates", "cluster_centres", "mirror", "merge", "trace", "trace_with_walls", "SOURCE_DIRECT", "SOURCE_MIRRORED"]
 
@@ -82,7 +82,7 @@ def cluster_centres(xy: np.ndarray, eps: float, min_samples: int) -> tuple[np.nd
     """DBSCAN cluster centres (k, 2) and sizes (k,) of points (n, 2); noise points are dropped."""
     if len(xy) < min_samples:
         return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
-    lab = DBSCAN(eps=eps, min_samples=min_samples).fit_predict(xy)
+    lab = dbscan(xy, eps, min_samples)
     keep = lab >= 0
     if not keep.any():
         return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
@@ -102,7 +102,7 @@ def merge(est: Estimates, radius: float) -> Estimates:
     """Merge estimates closer than ``radius``: direct observations win over mirrored ones."""
     if len(est) <= 1 or radius <= 0:
         return est
-    group = DBSCAN(eps=radius, min_samples=1).fit_predict(est.position)
+    group = dbscan(est.position, radius, 1)
     rows = []
     for g in range(group.max() + 1):
         members = np.nonzero(group == g)[0]
@@ -142,7 +142,7 @@ def trace(xy: np.ndarray, labels: np.ndarray, surface: np.ndarray, bev: BevConfi
     # structure tensor of the map: its principal direction is the normal across the ridge
     sigma = cfg.structure_sigma / bev.resolution
     gx, gy = np.gradient(surface.astype(np.float64), bev.resolution)  # d/dx (rows), d/dy (columns)
-    jxx, jxy, jyy = (gaussian_filter(a, sigma) for a in (gx * gx, gx * gy, gy * gy))
+    jxx, jxy, jyy = gaussian_filter(np.stack([gx * gx, gx * gy, gy * gy]), (0, sigma, sigma))  # 3 x H x W, one call
     # candidates along each ray (Eq. 16), up to the cluster centre: clusters x steps x 2
     dist = np.linalg.norm(centres, axis=1)
     direction = centres / dist[:, None]
