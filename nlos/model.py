@@ -80,8 +80,44 @@ class Outputs:
     semantic_logits: torch.Tensor | None = None
 
 
+def _folded(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> tuple[torch.Tensor, torch.Tensor]:
+    """Weight and bias of ``conv`` with the eval-mode ``bn`` folded in; kept until any of their
+    tensors changes (in-place updates bump a tensor's version: loading, optimiser steps)."""
+    tensors = (conv.weight, bn.weight, bn.bias, bn.running_mean, bn.running_var)
+    key = tuple((t.data_ptr(), t._version) for t in tensors)
+    cached = getattr(bn, "_folded", None)
+    if cached is None or cached[0] != key:
+        with torch.no_grad():
+            scale = bn.weight * torch.rsqrt(bn.running_var + bn.eps)
+            weight = (conv.weight * scale[:, None, None, None]).contiguous(memory_format=torch.channels_last)
+            cached = (key, weight, bn.bias - bn.running_mean * scale)
+        bn._folded = cached
+    return cached[1], cached[2]
+
+
+def _conv_bn(x: torch.Tensor, conv: nn.Conv2d, bn: nn.BatchNorm2d, relu: bool) -> torch.Tensor:
+    """``conv``, then ``bn`` (then ReLU); in eval mode one convolution with the norm folded in
+    (equal within float rounding), when no gradient is wanted."""
+    if bn.training or torch.is_grad_enabled():
+        x = bn(conv(x))
+    else:
+        weight, bias = _folded(conv, bn)
+        x = F.conv2d(x, weight, bias, conv.stride, conv.padding)
+    return F.relu_(x) if relu else x
+
+
+class _ConvBlock(nn.Sequential):
+    """3x3 convolution, batch norm, ReLU (the state-dict layout of ``nn.Sequential``)."""
+
+    def __init__(self, cin: int, cout: int, stride: int = 1):
+        super().__init__(nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return _conv_bn(x, self[0], self[1], relu=True)
+
+
 def _conv(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
-    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+    return _ConvBlock(cin, cout, stride)
 
 
 class _Residual(nn.Module):
@@ -93,7 +129,8 @@ class _Residual(nn.Module):
         )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return F.relu(x + self.body(x))
+        b = self.body
+        return F.relu(x + _conv_bn(_conv_bn(x, b[0], b[1], relu=True), b[3], b[4], relu=False))
 
 
 def _point_inputs(points: torch.Tensor, bev: BevConfig) -> torch.Tensor:
@@ -132,8 +169,9 @@ class RadarEncoder(nn.Module):
         # B H W x C: the maximum of the features of the points in each cell (zero where empty)
         grid = feats.new_zeros(size * h * w, c).scatter_reduce(0, cell[:, None].expand(-1, c), feats, "amax", include_self=True)
         count = feats.new_zeros(size * h * w).index_add(0, cell, torch.ones_like(cell, dtype=feats.dtype))
+        # B x C+1 x H x W, channels-last (the layout of the cell rows, and what oneDNN runs fastest)
         grid = torch.cat([grid, torch.log1p(count)[:, None]], 1).view(size, h, w, c + 1).permute(0, 3, 1, 2)
-        full = self.to_full(grid.contiguous())
+        full = self.to_full(grid.contiguous(memory_format=torch.channels_last))
         half = self.to_half(full)
         return full, half, self.to_quarter(half)
 
@@ -162,7 +200,7 @@ class CameraEncoder(nn.Module):
 
     def forward(self, image: torch.Tensor, rays: torch.Tensor, origin: torch.Tensor) -> tuple[torch.Tensor, ...]:
         b = image.shape[0]
-        feat = self.backbone(image)  # B x C_img x h x w
+        feat = self.backbone(image.contiguous(memory_format=torch.channels_last))  # B x C_img x h x w
         _, _, h, w = feat.shape
         depth = self.depth(feat).softmax(1)  # B x D x h x w
         ctx = self.context(feat)  # B x C x h x w
@@ -173,14 +211,16 @@ class CameraEncoder(nn.Module):
         r2 = 2 * self.bev.resolution
         i = torch.floor((pts[..., 0] - self.bev.x_min) / r2).long()
         j = torch.floor((pts[..., 1] - self.bev.y_min) / r2).long()
-        inside = (i >= 0) & (i < hh) & (j >= 0) & (j < ww)
-        # B x h x w x D x C: context weighted by the depth probability (the outer product of LSS)
-        lifted = depth.permute(0, 2, 3, 1)[..., None] * ctx.permute(0, 2, 3, 1)[:, :, :, None, :]
-        c = lifted.shape[-1]
+        inside = ((i >= 0) & (i < hh) & (j >= 0) & (j < ww)).flatten()
         bidx = torch.arange(b, device=image.device)[:, None, None, None].expand_as(i)
-        cell = ((bidx * hh + i) * ww + j)[inside]
-        grid = lifted.new_zeros(b * hh * ww, c).index_add(0, cell, lifted[inside])
-        half = self.bev_half(grid.view(b, hh, ww, c).permute(0, 3, 1, 2).contiguous())
+        frustum = inside.nonzero()[:, 0]  # the frustum points on the grid, B x h x w x D order
+        cell = ((bidx * hh + i) * ww + j).flatten()[frustum]
+        # context weighted by the depth probability (the outer product of LSS), only where it lands
+        c = ctx.shape[1]
+        weight = depth.permute(0, 2, 3, 1).reshape(-1)[frustum]
+        lifted = ctx.permute(0, 2, 3, 1).reshape(-1, c).index_select(0, frustum // depth.shape[1]).mul_(weight[:, None])
+        grid = lifted.new_zeros(b * hh * ww, c).index_add_(0, cell, lifted)
+        half = self.bev_half(grid.view(b, hh, ww, c).permute(0, 3, 1, 2).contiguous(memory_format=torch.channels_last))
         return half, self.bev_quarter(half), self.semantic(feat)
 
 
@@ -243,19 +283,20 @@ class FusionModel(nn.Module):
         surface = self.surface_head(bev)[:, 0]
         q = batch["query"]
         pts = batch["points"][q]
-        # grid_sample wants (u, v) = (y, x) normalised to [-1, 1]: B x 1 x M_b x 2 per sample
+        # grid_sample wants (u, v) = (y, x) normalised to [-1, 1]; each sample's points in its own
+        # row of one grid: B x 1 x M_max x 2 (the unused tail of a row samples nothing used)
         u, v = self.bev.normalised(pts[:, :2])
         qb = batch["batch"][q]
-        # the point head sees the fused map at full and at 1/2 resolution (Eq. 8)
-        sampled = bev.new_zeros(len(q), bev.shape[1] + mid.shape[1])
-        for b in range(size):
-            m = qb == b
-            if m.any():
-                g = torch.stack([u[m], v[m]], -1)[None, None]
-                fine = F.grid_sample(bev[b : b + 1], g, mode="bilinear", align_corners=False)[0, :, 0]
-                coarse = F.grid_sample(mid[b : b + 1], g, mode="bilinear", align_corners=False)[0, :, 0]
-                sampled[m] = torch.cat([fine, coarse]).T
-        logits = self.point_head(torch.cat([sampled, _point_inputs(pts, self.bev)], 1))
+        counts = torch.bincount(qb, minlength=size)
+        order = torch.argsort(qb, stable=True)
+        rank = torch.empty_like(qb)
+        rank[order] = torch.arange(len(qb), device=qb.device) - (torch.cumsum(counts, 0) - counts)[qb[order]]
+        g = pts.new_zeros(size, 1, max(int(counts.max()), 1), 2)
+        g[qb, 0, rank] = torch.stack([u, v], -1)
+        # the point head sees the fused map at full and at 1/2 resolution (Eq. 8): M x C each
+        fine = F.grid_sample(bev, g, mode="bilinear", align_corners=False)[qb, :, 0, rank]
+        coarse = F.grid_sample(mid, g, mode="bilinear", align_corners=False)[qb, :, 0, rank]
+        logits = self.point_head(torch.cat([fine, coarse, _point_inputs(pts, self.bev)], 1))
         return Outputs(logits, surface, semantic)
 
 

@@ -119,3 +119,22 @@ def test_checkpoint_round_trips_with_weights_only(tiny_dataset, tmp_path):
     report = evaluate_model(model, held, 4)
     assert report["all"]["accuracy"] == pytest.approx(meta["metrics"]["all"]["accuracy"])
     assert np.isfinite(report["all"]["surface_iou"])
+
+
+def test_inference_folds_batch_norm_and_keeps_samples_apart(batch, tiny_dataset):
+    torch.manual_seed(0)
+    model = FusionModel(DATA.bev, SMALL)
+    with torch.no_grad():
+        model(batch)  # training mode: batch-norm statistics away from their initial values
+    model.eval()
+    with torch.no_grad():
+        fused = model(batch)  # convolutions with the norms folded in
+    plain = model(batch)  # with gradients: every layer as it is
+    for name in ("point_logits", "surface_logits", "semantic_logits"):
+        torch.testing.assert_close(getattr(fused, name), getattr(plain, name).detach(), rtol=1e-5, atol=1e-6)
+    # the first sample alone gets the outputs it gets in the batch
+    alone = collate([FrameDataset(open_dataset(tiny_dataset), DATA)[3]])
+    with torch.no_grad():
+        single = model(alone)
+    torch.testing.assert_close(single.point_logits, fused.point_logits[: len(alone["query"])], rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(single.surface_logits, fused.surface_logits[:1], rtol=1e-5, atol=1e-6)
