@@ -1,10 +1,11 @@
-"""Simulator speed on one process: labelled radar frames, their Embree share, the camera, cluttered
-scenes and the `nlos paths` query.
+"""Simulator and inference speed on one process: labelled radar frames, their Embree share, the
+camera, cluttered scenes, the `nlos paths` query and the model + tracer latency per frame.
 
-Run: ``python benchmarks/sim_speed.py`` (writes ``benchmarks/results/sim_speed.json`` and
-``benchmarks/results/sim_speed_complexity.png``). Every figure comes from one run on one process,
-and the ratios (frame time against its own Embree time, cluttered against plain B1) are what to
-compare across machines: on a shared machine absolute times drift.
+Run: ``python benchmarks/sim_speed.py [--threads 2]`` (writes ``benchmarks/results/sim_speed.json``
+and ``benchmarks/results/sim_speed_complexity.png``). Every figure comes from one run on one
+process, and the ratios (frame time against its own Embree time, cluttered against plain B1) are
+what to compare across machines: on a shared machine absolute times drift. ``--threads`` is
+torch's thread count for inference only; the simulator runs on one core.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import math  # noqa: E402
 import pstats  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 import tracemalloc  # noqa: E402
 
@@ -204,12 +206,63 @@ def paths_figures(runs: int) -> dict:
     return {"paths_cli_s": float(np.median(wall))}
 
 
+def inference_figures(threads: int, frames: int) -> dict:
+    """Milliseconds per frame at batch 1 of the default model (``TrainConfig()``, eval mode, untrained
+    weights: the cost does not depend on them) and of the tracer, on the frames of a small freshly
+    generated B1 dataset. The tracer gets each frame's true classes and pseudo ground-truth surface
+    map, what a trained model's outputs approximate (an untrained model's would cluster nothing)."""
+    import torch
+
+    from nlos.data import FrameDataset, collate
+    from nlos.datasets import open_dataset
+    from nlos.model import FusionModel, count_parameters
+    from nlos.tracer import trace
+    from nlos.train import TrainConfig
+    from sim.generate import GenerationConfig, generate
+    from sim.scenario import SamplerConfig, split_plan
+
+    torch.set_num_threads(threads)
+    cfg = TrainConfig()
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = dataclasses.replace(GenerationConfig(), sampler=SamplerConfig(duration=math.ceil(frames / 10) + 1.0))
+        generate(tmp, {"B1": load_scene(ROOT / "scenes" / "b1.toml").spec}, split_plan(1), gen, seed=3, workers=1)
+        sequences = open_dataset(tmp)
+        dataset = FrameDataset(sequences, cfg.data)
+        picks = range(cfg.data.history, min(len(dataset), cfg.data.history + frames))
+        batches = [collate([dataset[i]]) for i in picks]
+        inputs = []
+        for i in picks:
+            si, k = dataset.index[i]
+            seq, sl = sequences[si], sequences[si].frame(k)
+            inputs.append((seq.points[sl, :2].astype(np.float64), seq.labels[sl].astype(np.int64), dataset.surface(si, k).astype(np.float32)))
+    torch.manual_seed(0)
+    model = FusionModel(cfg.data.bev, cfg.model).eval()
+    with torch.no_grad():
+        model(batches[0])  # warm up
+        t0 = time.perf_counter()
+        for b in batches:
+            model(b)
+        model_ms = 1e3 * (time.perf_counter() - t0) / len(batches)
+    trace(*inputs[0], cfg.data.bev)
+    t0 = time.perf_counter()
+    for xy, labels, surface in inputs:
+        trace(xy, labels, surface, cfg.data.bev)
+    tracer_ms = 1e3 * (time.perf_counter() - t0) / len(inputs)
+    return {
+        "inference_ms_per_frame": {"model": model_ms, "tracer": tracer_ms, "total": model_ms + tracer_ms},
+        "inference": {"threads": threads, "frames": len(batches), "parameters": count_parameters(model),
+                      "points_per_sample": float(np.mean([len(b["points"]) for b in batches]))},
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--frames", type=int, default=100, help="radar and camera frames to time")
     parser.add_argument("--boxes", type=int, nargs="+", default=[0, 10, 50, 100, 200, 250], help="box counts of the cluttered scenes")
     parser.add_argument("--orders", type=int, nargs="+", default=[3, 4], help="reflection orders of the cluttered scenes")
     parser.add_argument("--complexity-frames", type=int, default=4, help="frames per cluttered scene")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads for the inference figures")
+    parser.add_argument("--inference-frames", type=int, default=30, help="frames of the inference figures")
     args = parser.parse_args()
 
     scene = load_scene(ROOT / "scenes" / "b1.toml")
@@ -222,6 +275,7 @@ def main() -> None:
     figures.update(camera_figures(sim, times))
     figures.update(complexity_figures(scene.spec, args.boxes, args.orders, args.complexity_frames))
     figures.update(paths_figures(5))
+    figures.update(inference_figures(args.threads, args.inference_frames))
     plot = RESULTS / "sim_speed_complexity.png"
     plot_complexity(figures["complexity"], plot)
     out = write_result(
@@ -233,13 +287,16 @@ def main() -> None:
             "simulation": to_dict(config),
             "cluttered_boxes": {"counts": args.boxes, "orders": args.orders, "frames": args.complexity_frames, "kinds": BOX_KINDS},
             "paths_query": PATHS_QUERY,
-            "threads": "numpy's BLAS limited to one thread",
+            "threads": f"numpy's BLAS limited to one thread; torch {args.threads} threads for inference",
+            "inference": "TrainConfig() model at batch 1 on a generated B1 scenario (seed 3); tracer on true classes and pseudo-GT surfaces",
         },
     )
     print(f"labelled radar frames: {figures['radar_frames_per_s']:.1f} frames/s on one process, "
           f"{figures['frame_to_embree_ratio']:.1f} x the Embree time of their own visibility rays "
           f"({figures['embree_occlusion_rays_per_s'] / 1e6:.1f} M rays/s)")
     print(f"camera frames ({figures['camera_resolution'][0]}x{figures['camera_resolution'][1]}): {figures['camera_frames_per_s']:.1f} frames/s")
+    inf = figures["inference_ms_per_frame"]
+    print(f"inference ({args.threads} threads, batch 1): model {inf['model']:.1f} ms + tracer {inf['tracer']:.1f} ms = {inf['total']:.1f} ms per frame")
     print(f"`nlos paths` query (simulator side): {figures['paths_cli_s']:.2f} s; wrote {out} and {plot}")
 
 
