@@ -32,7 +32,7 @@ from nlos.metrics import confusion, point_metrics  # noqa: E402
 from sim.generate import GenerationConfig, generate  # noqa: E402
 from sim.labels import LABEL_NAMES, N_CLASSES  # noqa: E402
 from sim.scenario import split_plan  # noqa: E402
-from sim.scene import scenes_by_layout  # noqa: E402
+from sim.scene import load_scenes  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 
 
@@ -62,7 +62,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     data = ROOT / "benchmarks" / "data" / "autolabel"
-    scenes = scenes_by_layout()
+    scenes = load_scenes()
     gen = dataclasses.replace(GenerationConfig(), lidar_every=1)
     generate(data, scenes, split_plan(args.scenarios), gen, seed=0, workers=args.workers)
     cfg = AutolabelConfig()

@@ -16,7 +16,7 @@ from common import write_result  # noqa: E402
 
 from sim.generate import GenerationConfig, generate  # noqa: E402
 from sim.scenario import SamplerConfig, split_plan  # noqa: E402
-from sim.scene import scenes_by_layout  # noqa: E402
+from sim.scene import load_scenes  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 
 
@@ -26,7 +26,7 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=3.0, help="seconds per scenario")
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     args = parser.parse_args()
-    scenes = scenes_by_layout()
+    scenes = load_scenes()
     config = dataclasses.replace(GenerationConfig(), sampler=SamplerConfig(duration=args.duration))
     plan = split_plan(args.scenarios)
     rates = {}

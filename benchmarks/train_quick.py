@@ -26,7 +26,7 @@ from nlos.metrics import confusion, point_metrics  # noqa: E402
 from nlos.train import HELD_OUT, QUICK, TRAIN_SPLITS, evaluate_model, load_run, train  # noqa: E402
 from sim.generate import GenerationConfig, generate  # noqa: E402
 from sim.scenario import split_plan  # noqa: E402
-from sim.scene import scenes_by_layout  # noqa: E402
+from sim.scene import load_scenes  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 
 
@@ -50,7 +50,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     data = ROOT / "benchmarks" / "data" / "quick"
     run = ROOT / "benchmarks" / "runs" / "quick"
-    scenes = scenes_by_layout()
+    scenes = load_scenes()
     gen = generate(data, scenes, split_plan(args.scenarios), GenerationConfig(), seed=0, workers=args.workers)
     print(f"data: {gen.scenarios} scenarios ({gen.generated} generated), {gen.frames} frames")
 

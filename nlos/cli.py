@@ -9,6 +9,7 @@ quietly. Anything else is a bug and keeps its traceback.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -226,15 +227,24 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
     from sim.generate import generate, load_generation_config
     from sim.scenario import split_plan
-    from sim.scene import BUILTIN_SCENES, scenes_by_layout
+    from sim.families import builtin_family, load_family
+    from sim.scene import BUILTIN_SCENES, load_scenes
 
-    scenes = scenes_by_layout(args.scenes)
+    scenes: dict = {} if args.family and not args.scenes else load_scenes(args.scenes)
+    for name in args.family or ():
+        family = load_family(name) if name.endswith(".toml") else builtin_family(name)
+        key = Path(name).stem if name.endswith(".toml") else name
+        if key in scenes:
+            raise ConfigError(f"{name}: a second scene or family named {key!r}")
+        scenes[key] = family
     config = load_generation_config(args.config)
     # the held-out scenarios score every layout given (each once, then in the paper's proportions)
     plan = split_plan(args.scenarios, tuple(sorted(scenes)))
     header = {"created_by": "nlos generate",
               "split": "paper" if args.scenarios is None else f"paper proportions, {args.scenarios} scenarios",
-              "scene_files": [str(p) for p in args.scenes] if args.scenes else [f"built-in {n}" for n in BUILTIN_SCENES]}
+              "scene_files": [str(p) for p in args.scenes] if args.scenes else ([] if args.family else
+                                                                                  [f"built-in {n}" for n in BUILTIN_SCENES]),
+              "families": list(args.family or [])}
     summary = generate(args.out, scenes, plan, config, args.seed, workers=args.workers, header=header, force=args.force,
                        progress=lambda it, total: tqdm(it, total=total, desc="scenarios", unit="scenario"))
     print(f"{args.out}: {summary.scenarios} scenarios ({summary.generated} generated, {summary.skipped} already complete), "
@@ -255,6 +265,12 @@ def _cmd_stats(args: argparse.Namespace) -> int:
 
     sequences = _open(args)
     report = realism_report(seq.recording() for seq in sequences)
+    # by family and layout where the data mixes them
+    groups: dict[str, list] = {}
+    for seq in sequences:
+        groups.setdefault(f"{seq.family or '-'}/{seq.layout or '-'}", []).append(seq)
+    report["groups"] = ({name: realism_report(s.recording() for s in group) for name, group in sorted(groups.items())}
+                        if len(groups) > 1 else {})
     # what the readers left out or marked unknown, by reason (nothing is dropped silently)
     ignored: dict[str, int] = {}
     for seq in sequences:
@@ -278,6 +294,12 @@ def _cmd_stats(args: argparse.Namespace) -> int:
             ours, theirs = report[key][ego], PAPER[key][ego]
             fmt = (lambda v: f"{100 * v:>13.1f}%") if pct else (lambda v: f"{v:>14.3f}")
             print(f"{label + ' (ego-' + ego + ')':<34}{fmt(ours)}{fmt(theirs)}")
+    if report["groups"]:
+        print(f"\n{'family/layout':<34}{'sequences':>10}{'frames':>8}{'points/frame':>14}{'clutter static':>16}{'clutter dynamic':>17}")
+        for name, g in report["groups"].items():
+            cs, cd = (f"{100 * g['clutter_ratio'][e]:.1f}%" if g['clutter_ratio'][e] == g['clutter_ratio'][e] else "-"
+                      for e in ("static", "dynamic"))
+            print(f"{name:<34}{g['scenarios']:>10}{g['frames']:>8}{g['points_per_frame']:>14.1f}{cs:>16}{cd:>17}")
     return 0
 
 
@@ -390,6 +412,26 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from sim.schema import load_over
+
+    from .sweep import PARAMETERS, SweepConfig, run_sweep
+
+    if args.param not in PARAMETERS:
+        raise ConfigError(f"unknown sweep parameter {args.param!r}; expected one of {', '.join(PARAMETERS)}")
+    cfg = load_over(SweepConfig, SweepConfig(), args.config)
+    cfg = dataclasses.replace(cfg, **{k: v for k, v in (("scenarios", args.scenarios), ("seed", args.seed),
+                                                         ("workers", args.workers)) if v is not None})
+    result = run_sweep(args.param, args.values, args.run, args.out, cfg, family=args.family,
+                       progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=desc.startswith("sweep")),
+                       log=lambda msg: tqdm.write(msg))
+    print((Path(args.out) / f"sweep_{args.param}.md").read_text())
+    print(f"wrote {args.out}/sweep_{args.param}.csv, .json, _run.json and {len(result['figures'])} figures")
+    return 0
+
+
 def _data_arguments(p: argparse.ArgumentParser, positional: bool = False) -> None:
     """The dataset spec and its reader configuration, read by :func:`_open`."""
     text = "dataset directory or spec (synthetic:, ghost:, radarscenes:, rosbag:)"
@@ -448,7 +490,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("generate", help="generate a labelled dataset of sampled scenarios")
     p.add_argument("--out", type=_new_or_directory, required=True,
                    help="dataset directory (created; a re-run resumes, a larger --scenarios grows it)")
-    p.add_argument("--scenes", nargs="+", type=_file, help="one scene file per layout (default: the built-in B1 and B2)")
+    p.add_argument("--scenes", nargs="+", type=_file,
+                   help="scene files to draw from (default: the built-in B1 and B2, unless --family is given)")
+    p.add_argument("--family", nargs="+", metavar="NAME",
+                   help="junction families to draw a new member from for every scenario: t_junction, l_junction, "
+                        "cross, y_junction, or a family file (.toml)")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--split", choices=["paper"], default="paper", help="the paper's split (124 scenarios)")
     group.add_argument("--scenarios", type=_integer(1), help="this many scenarios in the paper's proportions")
@@ -501,6 +547,20 @@ def build_parser() -> argparse.ArgumentParser:
     _threads_argument(p)
     p.set_defaults(func=_cmd_bench)
 
+    p = sub.add_parser("sweep", help="score a trained run across one parameter: the same seeded scenarios at every value")
+    p.add_argument("param", help="ego_speed (km/h), road_width (m), frontal_angle (deg), frontal_distance (m), wall_material, "
+                                 "pedestrian_speed (m/s), pedestrians (count) or clutter (x the default)")
+    p.add_argument("--values", nargs="+", required=True, help="the values to generate and score")
+    p.add_argument("--run", type=_directory, required=True, help="a trained run (nlos train, or OUT/runs/proposed of nlos bench)")
+    p.add_argument("--family", default="t_junction", help="the junction family (built-in name or .toml; default t_junction)")
+    p.add_argument("--scenarios", type=_integer(1), help="scenarios per value (default 8)")
+    _seed_argument(p, "seed of the scenarios, the same at every value (default 0)")
+    p.add_argument("--workers", type=_integer(1, 256), help="worker processes for the generation")
+    p.add_argument("--config", type=_file, help="sweep configuration (TOML: SweepConfig fields: [generation], [bench], ego, ...)")
+    p.add_argument("--out", type=_new_or_directory, default=Path("sweeps"), help="output directory (default: sweeps/)")
+    _threads_argument(p)
+    p.set_defaults(func=_cmd_sweep, seed=None)
+
     p = sub.add_parser("stats", help="the realism report of a dataset beside the paper's figures")
     _data_arguments(p, positional=True)
     p.add_argument("--json", action="store_true", help="print the report as JSON")
@@ -527,6 +587,12 @@ class _Interrupted(Exception):
 
 #: Errors of the input, not of the program: one line, status 2.
 _KNOWN = (ConfigError, DatasetError, RunError, FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError)
+
+
+def _known() -> tuple[type, ...]:
+    from sim.scenario import ScenarioError
+
+    return (*_KNOWN, ScenarioError)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -561,6 +627,8 @@ def main(argv: list[str] | None = None) -> int:
         # the reader went away (`| head`): nothing more to say, and nothing left to flush at exit
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
-    except _KNOWN as exc:
+    except Exception as exc:
+        if not isinstance(exc, _known()):
+            raise
         print(f"error: {_one_line(exc)}", file=sys.stderr)
         return 2

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["confusion", "point_metrics", "surface_metrics", "match", "ratio_interval", "LocalizationScore", "reflector_errors",
-           "EarlyDetection"]
+__all__ = ["confusion", "point_metrics", "surface_metrics", "match", "ratio_interval", "macro_f1_interval", "LocalizationScore",
+           "reflector_errors", "EarlyDetection"]
 
 #: Bootstrap resamples of the confidence intervals, and their seed (intervals are reproducible).
 BOOTSTRAP_RESAMPLES = 2000
@@ -96,6 +96,21 @@ def ratio_interval(numerator: np.ndarray, denominator: np.ndarray, level: float 
     if not len(ratios):
         return float("nan"), float("nan")
     lo, hi = np.quantile(ratios, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
+
+
+def macro_f1_interval(confusions: np.ndarray, level: float = 0.95, resamples: int = BOOTSTRAP_RESAMPLES,
+                      seed: int = BOOTSTRAP_SEED) -> tuple[float, float]:
+    """Percentile bootstrap interval of the macro-F1 of summed confusion matrices (k, C, C), one
+    per cluster (a scenario), resampled with replacement; NaN with fewer than two clusters."""
+    cms = np.asarray(confusions)
+    k = len(cms)
+    if k < 2:
+        return float("nan"), float("nan")
+    pick = np.random.default_rng(seed).integers(0, k, size=(resamples, k))
+    scores = np.array([point_metrics(cms[row].sum(axis=0))["macro_f1"] for row in pick])
+    scores = scores[np.isfinite(scores)]
+    lo, hi = np.quantile(scores, [(1 - level) / 2, (1 + level) / 2])
     return float(lo), float(hi)
 
 

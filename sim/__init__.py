@@ -31,7 +31,7 @@ __version__ = "0.1.0"
 
 #: Public names and the module that defines each.
 _EXPORTS = {
-    "load_scene": "sim.scene", "build_scene": "sim.scene", "builtin_scene": "sim.scene", "scenes_by_layout": "sim.scene",
+    "load_scene": "sim.scene", "build_scene": "sim.scene", "builtin_scene": "sim.scene", "load_scenes": "sim.scene",
     "SceneSpec": "sim.scene", "Scene": "sim.scene",
     "Tracer": "sim.raytrace", "Returns": "sim.raytrace",
     "RadarConfig": "sim.radar", "Detections": "sim.radar",

@@ -34,8 +34,9 @@ from .lidar import Lidar, LidarConfig
 from .radar import KIND_NOISE
 from .labels import LABEL_NAMES, SEMANTIC_CLASSES
 from .raytrace import Kind
-from .scenario import Plan, PlannedScenario, SamplerConfig, ScenarioSpec, sample_scenario
-from .scene import SceneSpec, layout_name
+from .families import FamilySpec, sample_member, scene_hash
+from .scenario import Plan, PlannedScenario, SamplerConfig, ScenarioError, ScenarioSpec, sample_scenario
+from .scene import SceneSpec
 from .schema import Schema, from_dict, load_toml, spec, to_dict
 from .simulator import SimulationConfig, Simulator
 
@@ -68,17 +69,47 @@ def load_generation_config(path: str | Path | None) -> GenerationConfig:
     return from_dict(GenerationConfig, load_toml(path), source=str(path))
 
 
-def config_hash(config: GenerationConfig, scenes: dict[str, SceneSpec]) -> str:
+def config_hash(config: GenerationConfig, scenes: dict[str, SceneSpec | FamilySpec]) -> str:
     """Hash of the configuration and the scenes: files made with another are regenerated."""
     blob = json.dumps({"config": to_dict(config), "scenes": {k: to_dict(v) for k, v in sorted(scenes.items())}}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+#: How many members of its families a scenario draws, one after the other, before giving up.
+MEMBER_TRIES = 5
+
+
+def sample_planned(plan: PlannedScenario, scenes: dict[str, SceneSpec | FamilySpec], config: GenerationConfig,
+                   seed: int) -> tuple[ScenarioSpec, dict]:
+    """The scenario of one plan entry and what its scene is: ``{"source"`` (the key of
+    ``scenes`` it came from), ``"name"``, ``"family"``, ``"parameters"``, ``"hash"}``.
+
+    A family stands for one of its members, drawn for this scenario; when no valid scenario
+    fits the member (a parked car blocking the only exit, say), another member is drawn.
+    """
+    rng = np.random.default_rng([seed, plan.index, 0])
+    error = None
+    for attempt in range(MEMBER_TRIES if any(isinstance(s, FamilySpec) for s in scenes.values()) else 1):
+        member_rng = np.random.default_rng([seed, plan.index, 5, attempt])
+        drawn = {name: sample_member(s, member_rng) if isinstance(s, FamilySpec) else (s, None) for name, s in scenes.items()}
+        try:
+            scenario = sample_scenario({k: v[0] for k, v in drawn.items()}, plan.ego, config.sampler, rng, plan.layout)
+        except ScenarioError as exc:
+            error = exc
+            continue
+        source = next(k for k, (spec_, _) in drawn.items() if spec_.name == scenario.scene.name)
+        family = scenes[source].family if isinstance(scenes[source], FamilySpec) else \
+            ("testbed" if scenario.scene.layout is not None else "scene")
+        return scenario, {"source": source, "name": scenario.scene.name, "family": family,
+                          "parameters": drawn[source][1] or {}, "hash": scene_hash(scenario.scene)}
+    raise error
+
+
 def simulate_scenario(
-    plan: PlannedScenario, scenes: dict[str, SceneSpec], config: GenerationConfig, seed: int
+    plan: PlannedScenario, scenes: dict[str, SceneSpec | FamilySpec], config: GenerationConfig, seed: int
 ) -> tuple[dict, dict[str, np.ndarray]]:
     """Sample and simulate one scenario; returns the file's ``(meta, arrays)``."""
-    scenario = sample_scenario(scenes, plan.ego, config.sampler, np.random.default_rng([seed, plan.index, 0]), plan.layout)
+    scenario, scene_info = sample_planned(plan, scenes, config, seed)
     sim = Simulator(scenario, config.simulation, seed=seed * 100_003 + plan.index)
     times = sim.frame_times()
     odo = odometry(sim.ego, times, config.simulation.odometry, np.random.default_rng([seed, plan.index, 2]))
@@ -151,7 +182,9 @@ def simulate_scenario(
         "index": plan.index,
         "split": plan.split,
         "ego": plan.ego,
-        "layout": layout_name(scenario.scene),
+        "layout": scene_info["source"],
+        "family": scene_info["family"],
+        "scene": scene_info,
         "seed": seed,
         "config_hash": config_hash(config, scenes),
         "project_version": __version__,
@@ -189,7 +222,7 @@ LOCK = ".nlos-generate.lock"
 
 
 def _entry(meta: dict, name: str) -> dict:
-    return {k: meta[k] for k in ("index", "split", "ego", "layout", "frames", "points")} | {"file": name}
+    return {k: meta[k] for k in ("index", "split", "ego", "layout", "family", "frames", "points")} | {"file": name}
 
 
 def _plan_identity(plan: Sequence[PlannedScenario]) -> dict:
@@ -321,7 +354,7 @@ def _clear(out: Path) -> None:
             p.unlink()
 
 
-def check_dataset(out: str | Path, scenes: dict[str, SceneSpec], plan: Sequence[PlannedScenario], config: GenerationConfig,
+def check_dataset(out: str | Path, scenes: dict[str, SceneSpec | FamilySpec], plan: Sequence[PlannedScenario], config: GenerationConfig,
                   seed: int) -> None:
     """Raise :class:`DatasetError` unless ``out`` is a complete dataset of exactly this plan, seed,
     configuration and scenes (nothing is written)."""
@@ -338,7 +371,7 @@ def check_dataset(out: str | Path, scenes: dict[str, SceneSpec], plan: Sequence[
 @dataclass(frozen=True)
 class _Job:
     plan: PlannedScenario
-    scenes: dict[str, SceneSpec]
+    scenes: dict[str, SceneSpec | FamilySpec]
     config: GenerationConfig
     seed: int
     out: Path
@@ -414,7 +447,7 @@ class Summary:
 
 def generate(
     out: str | Path,
-    scenes: dict[str, SceneSpec],
+    scenes: dict[str, SceneSpec | FamilySpec],
     plan: Sequence[PlannedScenario],
     config: GenerationConfig,
     seed: int,

@@ -14,13 +14,20 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from .actors import EgoSpec, PedestrianSpec
-from .route import SpeedProfile
-from .scene import Material, SceneSpec, TJunction, WallOverride, BUILTIN_MATERIALS
-from .schema import Schema, spec
+if TYPE_CHECKING:
+    from .freespace import FreeSpace
+
+from .actors import Ego, EgoSpec, Pedestrian, PedestrianSpec
+from .driver import drive, obstacle_times, reach_time, speed_limit
+from .geometry import cross2
+from .route import Route
+from .scene import BUILTIN_MATERIALS, Material, SceneSpec, TJunction, WallOverride, build_scene, layout_name
+from .schema import FieldError, Schema, spec
 
 __all__ = [
     "ScenarioSpec",
@@ -34,6 +41,9 @@ __all__ = [
     "split_plan",
     "sample_scenario",
     "demo_scenario",
+    "check_scenario",
+    "draw_roles",
+    "ScenarioError",
 ]
 
 
@@ -126,8 +136,20 @@ class SamplerConfig(Schema):
     ego_reach_fraction: tuple[float, float] = spec((0.5, 0.85), min=0.0, max=10.0)
     emerge_before_reach: tuple[float, float] = spec((0.5, 4.0), min=0.0, max=3600.0)
     ego_turn_speed_kmh: float = spec(11.0, gt=0.0, max=100.0)
+    ego_turn_radius: float = spec(4.0, gt=0.0, max=50.0)
+    ego_lateral_accel: float = spec(2.5, gt=0.0, max=10.0)
     ego_brake: float = spec(1.5, gt=0.0, max=20.0)
+    ego_accel: float = spec(1.0, gt=0.0, max=10.0)
+    ego_yield_brake: float = spec(3.0, gt=0.0, max=10.0)
+    pedestrian_radius: float = spec(0.3, gt=0.0, max=1.0)
+    pedestrians: int | None = spec(None, min=1, max=10)
+    max_tries: int = spec(50, min=1, max=100_000)
     jitter: JitterConfig = spec(factory=JitterConfig)
+
+    def _check(self) -> None:
+        if self.ego_speed_min_kmh > self.ego_speed_max_kmh:
+            raise FieldError("ego_speed_max_kmh", f"expected at least ego_speed_min_kmh ({self.ego_speed_min_kmh}), "
+                             f"got {self.ego_speed_max_kmh}")
 
 
 @dataclass(frozen=True)
@@ -221,35 +243,52 @@ def split_plan(total: int | None = None, held_out_layouts: tuple[str, ...] = ())
     return Plan(total, held_out_layouts)
 
 
+class ScenarioError(ValueError):
+    """No valid scenario could be placed: the message names the scene and the failed constraint."""
+
+
+class _Unplaceable(Exception):
+    """One attempt failed a constraint (its message says which); the sampler tries again."""
+
+
 def _jitter_scene(base: SceneSpec, cfg: JitterConfig, rng: np.random.Generator) -> SceneSpec:
     """The same layout with wall offsets, angles, road widths and materials varied."""
-    lay = base.layout
-    overrides = {}
-    for name in lay._wall_names():
-        old = lay.walls.get(name, WallOverride())
-        overrides[name] = dataclasses.replace(
-            old,
-            offset=old.offset + float(rng.uniform(-cfg.wall_offset, cfg.wall_offset)),
-            angle_deg=old.angle_deg + float(rng.uniform(-cfg.wall_angle_deg, cfg.wall_angle_deg)),
-        )
-    widths = {f: getattr(lay, f) + float(rng.uniform(-cfg.road_width, cfg.road_width))
-              for f in ("road_width", "cross_road_width", "far_road_width")}
-    layout = dataclasses.replace(lay, walls=overrides, **widths)
-    used = {lay.wall_material, *(o.material for o in lay.walls.values() if o.material)}
+    lay = base.layout if base.layout is not None else base.junction
+    changes: dict = {}
+    used: set[str] = set()
+    if lay is not None:
+        overrides = {}
+        for name in lay._wall_names():
+            old = lay.walls.get(name, WallOverride())
+            overrides[name] = dataclasses.replace(
+                old,
+                offset=old.offset + float(rng.uniform(-cfg.wall_offset, cfg.wall_offset)),
+                angle_deg=old.angle_deg + float(rng.uniform(-cfg.wall_angle_deg, cfg.wall_angle_deg)),
+            )
+        if isinstance(lay, TJunction):
+            widths = {f: getattr(lay, f) + float(rng.uniform(-cfg.road_width, cfg.road_width))
+                      for f in ("road_width", "cross_road_width", "far_road_width")}
+            changes["layout"] = dataclasses.replace(lay, walls=overrides, **widths)
+        else:
+            arms = tuple(dataclasses.replace(a, width=a.width + float(rng.uniform(-cfg.road_width, cfg.road_width)))
+                         for a in lay.arms)
+            changes["junction"] = dataclasses.replace(lay, walls=overrides, arms=arms)
+        used = {lay.wall_material, *(o.material for o in lay.walls.values() if o.material)}
+    used |= {w.material for w in base.walls}
     materials = dict(base.materials)
     for name in sorted(used):
-        m: Material = materials.get(name, BUILTIN_MATERIALS[name])
+        m: Material = materials.get(name, BUILTIN_MATERIALS.get(name))
         materials[name] = dataclasses.replace(
             m,
             reflection=float(np.clip(m.reflection + rng.uniform(-cfg.reflection, cfg.reflection), 0.0, 1.0)),
             backscatter_db=m.backscatter_db + float(rng.uniform(-cfg.backscatter_db, cfg.backscatter_db)),
         )
-    return dataclasses.replace(base, layout=layout, materials=materials)
+    return dataclasses.replace(base, materials=materials, **changes)
 
 
 def _truncated_normal(rng: np.random.Generator, mean: float, sd: float, lo: float, hi: float) -> float:
     """A normal draw conditioned on ``[lo, hi]`` (by rejection; the bounds hold a fair share)."""
-    if sd == 0:
+    if sd == 0 or lo == hi:
         return float(np.clip(mean, lo, hi))
     for _ in range(10_000):
         x = rng.normal(mean, sd)
@@ -258,147 +297,369 @@ def _truncated_normal(rng: np.random.Generator, mean: float, sd: float, lo: floa
     raise ValueError(f"cannot draw a speed in [{lo}, {hi}] km/h from N({mean}, {sd}^2)")
 
 
-def _dynamic_ego(lay: TJunction, layout: str, lane: float, cfg: SamplerConfig, rng: np.random.Generator) -> tuple[EgoSpec, float]:
-    """A driving ego and the time (s) its radar reaches the junction's near edge.
+@dataclass
+class _Ego:
+    """The ego of one attempt: its spec, route, where it starts (rear axle, m from the junction
+    centre along the approach) and when its radar reaches the junction (s; None when static)."""
 
-    It starts on the approach road at its cruise speed, where cruising would bring it to the
-    junction after ``ego_reach_fraction`` of the duration (or at the road's beginning); in B1 it
-    turns left or right at the junction, in B2 it turns right or goes straight on. Before a turn
-    it brakes at ``ego_brake`` m/s^2 to at most ``ego_turn_speed_kmh``.
-    """
-    w, wc = lay.road_width, lay.cross_road_width
-    cruise = _truncated_normal(rng, cfg.ego_speed_mean_kmh, cfg.ego_speed_sd_kmh, cfg.ego_speed_min_kmh, cfg.ego_speed_max_kmh) / 3.6
-    mount_x = EgoSpec.__dataclass_fields__["radar_mount"].default[0]
-    # start where cruising would bring the radar to the junction part-way through the scenario
-    reach_goal = float(rng.uniform(*cfg.ego_reach_fraction)) * cfg.duration
-    x0 = max(-lay.approach_length + 1.0, -mount_x - cruise * reach_goal)
-    side = 0.0 if layout == "B2" and rng.random() >= 0.4 else (-1.0 if layout == "B2" or rng.random() < 0.5 else 1.0)
-    if side == 0.0:
-        route = ((x0, lane), (wc + lay.far_road_length - 1.0, lane))
-        knots = ((0.0, cruise),)
+    spec: EgoSpec
+    route: Route
+    start: float
+    reach: float | None
+    cruise: float
+
+
+def _mouth(fs: FreeSpace, k: int) -> float:
+    """Distance (m) from the junction centre along arm ``k`` to where the other roads end."""
+    u = np.asarray(fs.arms[k].direction)
+    reach = 0.0
+    for j, arm in enumerate(fs.arms):
+        s = abs(float(cross2(u, np.asarray(arm.direction))))
+        if j != k and s > 0.1:
+            reach = max(reach, arm.width / 2 / s)
+    return min(reach, fs.arms[k].length / 2)
+
+
+def _along(fs: FreeSpace, k: int, distance: float, lateral: float) -> np.ndarray:
+    """The point ``distance`` (m) from the centre along arm ``k``, ``lateral`` (m) to its left."""
+    a = fs.arms[k]
+    u = np.asarray(a.direction)
+    return np.asarray(a.origin) + distance * u + lateral * np.array([-u[1], u[0]])
+
+
+def _ego(fs: FreeSpace, kind: str, cfg: SamplerConfig, rng: np.random.Generator) -> _Ego:
+    """A static ego waiting before the junction, or one driving in along the approach lane and
+    out by an open arm: straight on where the road continues (or turning right), else turning left or
+    right; it starts at its cruise speed where cruising brings its radar to the junction after
+    ``ego_reach_fraction`` of the duration, and brakes for the turn (lateral acceleration limit)."""
+    base = EgoSpec(waypoints=((0.0, 0.0), (1.0, 0.0)))
+    front, car_w = base.radar_mount[0], base.width
+    mouth = _mouth(fs, 0)
+    cruise = 0.0
+    if kind == "dynamic":
+        cruise = _truncated_normal(rng, cfg.ego_speed_mean_kmh, cfg.ego_speed_sd_kmh, cfg.ego_speed_min_kmh, cfg.ego_speed_max_kmh) / 3.6
+    lateral = float(rng.uniform(-0.3, 0.3))
+    if cruise == 0.0:
+        d = mouth + float(rng.uniform(*cfg.ego_static_distance))
+        lane = fs.lane(0, True, car_w)
+        heading = (lane.end - lane.start) / np.linalg.norm(lane.end - lane.start)
+        p = _along(fs, 0, d, 0.0) + (lane.start - _along(fs, 0, float((lane.start - np.asarray(fs.arms[0].origin)) @ np.asarray(fs.arms[0].direction)), 0.0))
+        p = p + lateral * np.array([-heading[1], heading[0]])
+        spec_ = dataclasses.replace(base, waypoints=(tuple(p), tuple(p + heading)), speed_knots=((0.0, 0.0),))
+        return _Ego(spec_, Route.from_waypoints(np.asarray(spec_.waypoints)), d, None, 0.0)
+    exits = fs.exits(0, base.length, car_w)
+    if not exits:
+        raise _Unplaceable("no open arm to drive out of the junction by")
+    straight = [k for k in exits if abs(fs.turn_angle(0, k)) < math.radians(30)]
+    rights = [k for k in exits if fs.turn_angle(0, k) <= -math.radians(30)]
+    if straight and (rng.random() < 0.6 or not rights):
+        exit_arm = straight[0]
     else:
-        # drive on the right: a right turn takes the near lane of the crossing road, a left the far
-        x_turn = (wc / 4 if side < 0 else 3 * wc / 4) + float(rng.uniform(-0.2, 0.2))
-        route = ((x0, lane), (x_turn, lane), (x_turn, side * (lay.half_extent - 1.0)))
-        slow = min(cruise, cfg.ego_turn_speed_kmh / 3.6)
-        brake_dist = (cruise**2 - slow**2) / (2 * cfg.ego_brake)
-        t_brake = max(0.0, (x_turn - 6.0 - brake_dist - x0) / cruise)
-        knots = [(0.0, cruise)]
-        if cruise > slow:
-            if t_brake > 0:
-                knots.append((t_brake, cruise))
-            knots.append((t_brake + (cruise - slow) / cfg.ego_brake, slow))
-        knots = tuple(knots)
-    ego = EgoSpec(waypoints=route, speed_knots=knots, corner_radius=4.0)
-    # when the radar (mount_x ahead of the rear axle) reaches x = 0
-    times = np.linspace(0.0, 3 * cfg.duration, 3001)
-    travelled = SpeedProfile(np.asarray(knots)[:, 0], np.asarray(knots)[:, 1]).distance(times)
-    reach = float(np.interp(-x0 - mount_x, travelled, times))
-    return ego, reach
+        turns = rights if straight else [k for k in exits if k not in straight]
+        exit_arm = turns[int(rng.integers(len(turns)))]
+    reach_goal = float(rng.uniform(*cfg.ego_reach_fraction)) * cfg.duration
+    start = mouth + front + cruise * reach_goal
+    entry = fs.lane(0, True, car_w, start=0.0, end=max(start, mouth + front + 1.0))
+    side = lateral * np.array([-(entry.end - entry.start)[1], (entry.end - entry.start)[0]]) / np.linalg.norm(entry.end - entry.start)
+    points, radius, route = _turn(fs, entry.start + side, entry, exit_arm, base, max(fs.arms[exit_arm].length,
+                                  cruise * cfg.duration + 10.0), cfg.ego_turn_radius)
+    limit = partial(speed_limit, route, cruise=cruise, turn_limit=cfg.ego_turn_speed_kmh / 3.6,
+                    lateral_accel=cfg.ego_lateral_accel, brake=cfg.ego_brake, accel=cfg.ego_accel)
+    knots = drive(route, limit, cfg.duration, cruise, cfg.ego_accel, cfg.ego_yield_brake, np.zeros((0, 1, 2)),
+                  front, car_w / 2 + cfg.pedestrian_radius)
+    reach = reach_time(knots, start - mouth - front, 3 * cfg.duration)
+    spec_ = dataclasses.replace(base, waypoints=tuple(tuple(float(v) for v in p) for p in points), speed_knots=knots,
+                                corner_radius=radius)
+    return _Ego(spec_, route, start, reach, cruise)
 
 
-def _pedestrian(
-    kind: str, lay: TJunction, ego_x: float, emerge_window: tuple[float, float], cfg: SamplerConfig, rng: np.random.Generator
-) -> PedestrianSpec:
-    """One pedestrian of the given role; hidden ones reach the junction within ``emerge_window`` (s)."""
-    w, wc = lay.road_width, lay.cross_road_width
+def _turn(fs: FreeSpace, start: np.ndarray, entry, exit_arm: int, car: EgoSpec, exit_length: float,
+          radius: float) -> tuple[list[np.ndarray], float, Route]:
+    """The ego's route from ``start`` along the entry lane and out by ``exit_arm``: waypoints,
+    corner radius and route. The exit lane and radius are the most lane-like that the car's
+    swept body fits into the junction with: the right-hand lane, then further left (using the
+    whole road, as a driver does in a tight junction), with the corner radius tried larger and
+    smaller."""
+    offset = fs.lane_offset(exit_arm, car.width)
+    for f in (1.0, 0.5, 0.0, -0.5, -1.0):
+        exit = fs.lane(exit_arm, False, car.width, start=0.0, end=exit_length, offset=f * offset)
+        corner = fs.corner(entry, exit)
+        if corner is None:
+            points = [start, exit.end]
+            route = Route.from_waypoints(np.asarray(points))
+            if fs.swept_ok(route, 0.0, route.total_length, car.length, car.width, car.radar_mount[0]):
+                return points, 0.0, route
+            continue
+        points = [start, corner, exit.end]
+        for r in (radius, 1.5 * radius, 2.0 * radius, 0.75 * radius):
+            route = Route.from_waypoints(np.asarray(points), r)
+            arc = float(np.linalg.norm(corner - start))
+            if fs.swept_ok(route, arc - r - 6.0, arc + 3 * r + 8.0, car.length, car.width, car.radar_mount[0]):
+                return points, r, route
+    raise _Unplaceable(f"no turn into arm {exit_arm} fits the car through the junction")
+
+
+def _radar_xy(ego: EgoSpec, t: np.ndarray) -> np.ndarray:
+    """Radar positions (..., 2) of the ego at times ``t``."""
+    pose = Ego(ego).pose(t)
+    mx, my = ego.radar_mount[:2]
+    c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
+    return np.stack([pose[..., 0] + c * mx - s * my, pose[..., 1] + s * mx + c * my], -1)
+
+
+def _side_arm(fs: FreeSpace, left: bool) -> int:
+    """The side branch most nearly square to the approach on the left (else the right) side."""
+    sides = [(k, fs.turn_angle(0, k)) for k in range(1, len(fs.arms))]
+    want = [(k, a) for k, a in sides if (a > math.radians(30)) == left and abs(a) > math.radians(30)]
+    pool = want or [(k, a) for k, a in sides if abs(a) > math.radians(30)]
+    if not pool:
+        raise _Unplaceable("no side branch for a hidden pedestrian to come from")
+    return min(pool, key=lambda ka: abs(abs(ka[1]) - math.pi / 2))[0]
+
+
+def _opposite(fs: FreeSpace, k: int) -> int | None:
+    u = np.asarray(fs.arms[k].direction)
+    for j, arm in enumerate(fs.arms):
+        if j != k and float(u @ np.asarray(arm.direction)) < -math.cos(math.radians(20)):
+            return j
+    return None
+
+
+def _pedestrian(kind: str, fs: FreeSpace, ego: _Ego, emerge_window: tuple[float, float], cfg: SamplerConfig,
+                rng: np.random.Generator) -> PedestrianSpec:
+    """One pedestrian of the given role; hidden ones start hidden from the radar by the walls and
+    reach the junction within ``emerge_window`` (s)."""
     speed = float(rng.uniform(*cfg.pedestrian_speed))
     phase = float(rng.uniform(0, 2 * math.pi))
     height = float(np.clip(rng.normal(1.72, 0.08), 1.5, 1.95))
     rcs = float(rng.normal(*cfg.pedestrian_rcs_dbsm))
+    w0 = fs.arms[0].width
+    start_time = 0.0
+    # walking towards the ego, pedestrians keep to the ego's left half of its road: they pass the car
+    inner = max(0.0, ego.spec.width / 2 + cfg.pedestrian_radius + 0.2 - fs.lane_offset(0, ego.spec.width))
+    half = w0 / 2 - 0.5
+    if inner > half:
+        raise _Unplaceable("the ego road is too narrow for a pedestrian to pass the car")
     if kind in ("nlos_left", "nlos_right"):
-        side = 1.0 if kind == "nlos_left" else -1.0
-        x = float(rng.uniform(0.8, wc - 0.8))
-        emerge = float(rng.uniform(*emerge_window))
-        # walk in from the branch and reach the junction's edge (|y| = w / 2) at ``emerge``
-        start_dist = min(speed * emerge, lay.branch_length - 1.0)
-        start = (x, side * (w / 2 + start_dist))
-        if rng.random() < cfg.crossing_share:  # cross the junction into the opposite branch
-            route = (start, (x, -side * (w / 2 + lay.branch_length - 1.0)))
+        k = _side_arm(fs, kind == "nlos_left")
+        arm = fs.arms[k]
+        lateral = float(rng.uniform(-1, 1)) * max(0.0, arm.width / 2 - 0.8)
+        mouth = _mouth(fs, k)
+        # the nearest start the walls hide from the radar, and the earliest emergence it allows
+        candidates = mouth + np.arange(0.25, arm.length - mouth - 1.0, 0.25)
+        hidden = fs.nlos(_radar_xy(ego.spec, np.array(0.0)), np.stack([_along(fs, k, d, lateral) for d in candidates]))
+        if not len(candidates) or not hidden.any():
+            raise _Unplaceable(f"no start in the branch hides a {kind} pedestrian from the radar")
+        first_hidden = float(candidates[np.argmax(hidden)]) + 0.3
+        # stepping out later than drawn where the walls hide only deeper starts
+        emerge = max(float(rng.uniform(*emerge_window)), (first_hidden - mouth) / speed)
+        distance = mouth + speed * emerge
+        if distance > arm.length - 1.0:
+            # further than the branch: wait at its end so that the pedestrian still steps out on time
+            start_time = (distance - arm.length + 1.0) / speed
+            distance = arm.length - 1.0
+        start = _along(fs, k, distance, lateral)
+        if not fs.nlos(_radar_xy(ego.spec, np.array(0.0)), start[None])[0]:
+            raise _Unplaceable(f"a hidden pedestrian ({kind}) would start in the radar's line of sight")
+        opposite = _opposite(fs, k)
+        if opposite is not None and rng.random() < cfg.crossing_share:  # cross into the opposite branch
+            route = (start, _along(fs, k, -(fs.arms[opposite].length - 1.0), lateral))
         else:  # turn into the ego road, towards the ego
-            lane = float(rng.uniform(0.4, w / 2 - 0.4)) * side
-            route = (start, (x, lane), (ego_x - 10.0, lane))
-        return PedestrianSpec(waypoints=route, speed=speed, gait_phase=phase, height=height, rcs_dbsm=rcs)
-    lane = float(rng.uniform(-w / 2 + 0.5, w / 2 - 0.5))
-    near = ego_x + float(rng.uniform(6.0, 9.0))
-    far = min(-0.5, near + float(rng.uniform(4.0, 8.0)))
-    near = min(near, far - 1.0)
+            u0 = np.asarray(fs.arms[0].direction)
+            n0 = np.array([-u0[1], u0[0]])
+            uk = np.asarray(arm.direction)
+            lane = -float(rng.uniform(inner, half))
+            # where the pedestrian's line crosses that lateral position of the ego road
+            base = _along(fs, k, 0.0, lateral)
+            s = (lane - float((base - np.asarray(fs.arms[0].origin)) @ n0)) / float(uk @ n0)
+            corner = base + s * uk
+            end = _along(fs, 0, min(fs.arms[0].length - 1.0, ego.start + 10.0), lane)
+            route = (start, corner, end)
+        return PedestrianSpec(waypoints=tuple(tuple(float(v) for v in p) for p in route), speed=speed, start_time=start_time,
+                              gait_phase=phase, height=height, rcs_dbsm=rcs)
+    mouth = _mouth(fs, 0)
+    ahead = ego.start - ego.spec.radar_mount[0]  # the ego's nose, m from the centre
+    near = max(mouth + 1.0, ahead - float(rng.uniform(6.0, 9.0)))
+    far = max(mouth + 0.5, near - float(rng.uniform(4.0, 8.0)))
+    near = max(near, far + 1.0)
     if kind == "los_approach":
-        route = ((far, lane), (ego_x - 15.0, lane))
+        lateral = -float(rng.uniform(inner, half))
+        route = (_along(fs, 0, far, lateral), _along(fs, 0, min(fs.arms[0].length - 1.0, ego.start + 15.0), lateral))
     else:
-        route = ((near, lane), (wc / 2, lane), (wc / 2, math.copysign(lay.branch_length, lane)))
-    return PedestrianSpec(waypoints=route, speed=speed, gait_phase=phase, height=height, rcs_dbsm=rcs)
+        lateral = float(rng.uniform(-half, half))
+        k = _side_arm(fs, lateral > 0)
+        route = (_along(fs, 0, near, lateral), _along(fs, 0, 0.0, lateral),
+                 _along(fs, k, fs.arms[k].length - 1.0, 0.0))
+    return PedestrianSpec(waypoints=tuple(tuple(float(v) for v in p) for p in route), speed=speed, gait_phase=phase,
+                          height=height, rcs_dbsm=rcs)
+
+
+def _pedestrians(kinds: list[str], fs: FreeSpace, ego: _Ego, emerge: tuple[float, float], cfg: SamplerConfig,
+                 rng: np.random.Generator, tries: int = 10) -> tuple[PedestrianSpec, ...]:
+    """The pedestrians of ``kinds``, each drawn again (up to ``tries`` times) while it would walk
+    into one placed before it."""
+    times = np.arange(0.0, cfg.duration + 0.05, 0.1)
+    placed: list[PedestrianSpec] = []
+    tracks: list[np.ndarray] = []
+    for kind in kinds:
+        for _ in range(tries):
+            p = _pedestrian(kind, fs, ego, emerge, cfg, rng)
+            track = Pedestrian(p).trajectory.state(times)[0]
+            if all(np.linalg.norm(track - other, axis=1).min() >= 2 * cfg.pedestrian_radius + 0.1 for other in tracks):
+                break
+        else:
+            raise _Unplaceable(f"a {kind} pedestrian keeps walking into another")
+        placed.append(p)
+        tracks.append(track)
+    return tuple(placed)
+
+
+def check_scenario(scenario: ScenarioSpec, fs: FreeSpace, pedestrian_radius: float, step: float = 0.1) -> str | None:
+    """Why the scenario is physically impossible at some time of its duration, or None: the radar
+    inside a solid, the ego off the road or into a solid, a pedestrian inside a solid, overlapping
+    the ego car's footprint or another pedestrian. Pedestrians are discs of ``pedestrian_radius``."""
+    import shapely
+
+    from .freespace import ego_footprint
+
+    times = np.arange(0.0, scenario.duration + step / 2, step)
+    ego = scenario.ego
+    pose = Ego(ego).pose(times)
+    radar = _radar_xy(ego, times)
+    inside = fs.in_solid(radar)
+    if inside.any():
+        return f"the radar is inside a solid at t = {times[np.argmax(inside)]:.2f} s"
+    foot = ego_footprint(pose, ego.length, ego.width, ego.radar_mount[0])
+    off = ~fs.on_road(foot)
+    if off.any():
+        return f"the ego car leaves the road or touches a solid at t = {times[np.argmax(off)]:.2f} s"
+    if not scenario.pedestrians:
+        return None
+    pos = np.stack([Pedestrian(p).trajectory.state(times)[0] for p in scenario.pedestrians])  # P x T x 2
+    for i, track in enumerate(pos):
+        bad = fs.in_solid(track, pedestrian_radius)
+        if bad.any():
+            return f"pedestrian {i} ({scenario.kinds[i] if i < len(scenario.kinds) else 'custom'}) is inside a solid at t = {times[np.argmax(bad)]:.2f} s"
+        near = shapely.distance(shapely.polygons(foot), shapely.points(track)) < pedestrian_radius
+        if near.any():
+            return f"pedestrian {i} overlaps the ego car at t = {times[np.argmax(near)]:.2f} s"
+    if len(pos) > 1:
+        gap = np.linalg.norm(pos[:, None] - pos[None], axis=-1)  # P x P x T
+        gap[np.arange(len(pos)), np.arange(len(pos))] = np.inf
+        clash = gap < 2 * pedestrian_radius
+        if clash.any():
+            i, j, t = np.argwhere(clash)[0]
+            return f"pedestrians {i} and {j} overlap at t = {times[t]:.2f} s"
+    return None
+
+
+def _rows(scenes: dict[str, SceneSpec]) -> list[tuple[str, tuple[int, int, int, int], int]]:
+    """Configuration rows of supp. Table 2 for the available scenes: a testbed layout (``B1``,
+    ``B2``) takes its own rows, any other scene every row."""
+    rows = []
+    for name, scene in scenes.items():
+        own = [r for r in PAPER_CONFIGURATIONS if r[0] == layout_name(scene)]
+        rows += [(name, r[1:5], r[5]) for r in (own or PAPER_CONFIGURATIONS)]
+    return rows
+
+
+def _place(spec_: SceneSpec, kinds: list[str], ego_kind: str, cfg: SamplerConfig, rng: np.random.Generator) -> ScenarioSpec:
+    """One attempt: the ego, then the pedestrians timed to it, then the ego's yielding to them."""
+    from .freespace import FreeSpace
+
+    fs = FreeSpace(build_scene(spec_))
+    if not fs.arms:
+        raise _Unplaceable("the scene has no roads (a [layout] or [junction]) to place the ego on")
+    ego = _ego(fs, ego_kind, cfg, rng)
+    if ego.reach is None:
+        emerge = cfg.emerge_time
+    else:
+        # hidden pedestrians step out shortly before the ego reaches the junction: the hazard
+        b0, b1 = cfg.emerge_before_reach
+        last = cfg.duration - 1.0
+        emerge = (min(max(0.3, ego.reach - b1), last - 0.3), min(max(0.6, ego.reach - b0), last))
+    peds = _pedestrians(kinds, fs, ego, emerge, cfg, rng)
+    ego_spec = ego.spec
+    if ego.reach is not None and peds:
+        seen = obstacle_times(cfg.duration)
+        tracks = np.stack([Pedestrian(p).trajectory.state(seen)[0] for p in peds])
+        limit = partial(speed_limit, ego.route, cruise=ego.cruise, turn_limit=cfg.ego_turn_speed_kmh / 3.6,
+                        lateral_accel=cfg.ego_lateral_accel, brake=cfg.ego_brake, accel=cfg.ego_accel)
+        knots = drive(ego.route, limit, cfg.duration, ego.cruise, cfg.ego_accel, cfg.ego_yield_brake, tracks,
+                      ego.spec.radar_mount[0], ego.spec.width / 2 + cfg.pedestrian_radius + 0.3)
+        ego_spec = dataclasses.replace(ego.spec, speed_knots=knots)
+    scenario = ScenarioSpec(scene=spec_, ego=ego_spec, pedestrians=peds, kinds=tuple(kinds), duration=cfg.duration)
+    problem = check_scenario(scenario, fs, cfg.pedestrian_radius)
+    if problem is not None:
+        raise _Unplaceable(problem)
+    return scenario
+
+
+_ROLES = ("los_approach", "los_leave", "nlos_left", "nlos_right")
+
+
+def draw_roles(scenes: dict[str, SceneSpec], rng: np.random.Generator, layout: str | None = None,
+               count: int | None = None) -> tuple[str, list[str]]:
+    """A scene name and its pedestrians' roles: a configuration row of supp. Table 2, drawn in
+    proportion to its count among the rows of the available scenes (only ``layout``'s, if given;
+    a testbed takes its own rows, any other scene every row). With ``count``, that many roles
+    are drawn one by one in the proportions the rows of the drawn scene hold them."""
+    rows = _rows({layout: scenes[layout]} if layout is not None else scenes)
+    if not rows:
+        raise ValueError("no scenes to sample from")
+    weights = np.array([r[2] for r in rows], dtype=float)
+    name, roles, _ = rows[rng.choice(len(rows), p=weights / weights.sum())]
+    if count is not None:
+        share = np.sum([np.asarray(r[1]) * r[2] for r in rows if r[0] == name], axis=0).astype(float)
+        roles = np.bincount(rng.choice(len(_ROLES), size=count, p=share / share.sum()), minlength=len(_ROLES))
+    return name, [role for role, n in zip(_ROLES, roles) for _ in range(int(n))]
 
 
 def sample_scenario(
-    scenes: dict[str, SceneSpec], ego: str, cfg: SamplerConfig, rng: np.random.Generator, layout: str | None = None
+    scenes: dict[str, SceneSpec], ego: str, cfg: SamplerConfig, rng: np.random.Generator, layout: str | None = None,
+    rejected: Callable[[str], None] | None = None,
 ) -> ScenarioSpec:
-    """Draw one scenario.
+    """Draw one physically valid scenario.
+
+    Each attempt draws the scene and roles (:func:`draw_roles`), jitters the scene, places the
+    ego (:func:`_ego`) and the pedestrians timed to it, lets the ego yield to them
+    (:func:`sim.driver.drive`) and checks the whole duration (:func:`check_scenario`).
 
     Args:
-        scenes: available layouts by name ``"B1"``/``"B2"`` (scenes without a t_junction layout
-            cannot be sampled). The configuration row of supp. Table 2 is drawn in proportion to
-            its count among the rows whose layout is available (only ``layout``'s, if given).
+        scenes: the scenes by name (the testbeds are ``"B1"``/``"B2"``).
         ego: one of :data:`EGO_KINDS`.
+        rejected: told why each attempt that failed failed (for the sampler's statistics).
+    Raises:
+        ScenarioError: after ``cfg.max_tries`` attempts that each broke a constraint (naming the
+            scene and the last constraint that failed).
     """
     if ego not in EGO_KINDS:
         raise ValueError(f"ego must be one of {EGO_KINDS}, got {ego!r}")
     if layout is not None and layout not in scenes:
         raise ValueError(f"the plan asks for layout {layout!r}, but the scenes are {sorted(scenes)}")
-    rows = [r for r in PAPER_CONFIGURATIONS if r[0] in scenes and layout in (None, r[0])]
-    if not rows:
-        raise ValueError(f"no scene for the paper's layouts among {sorted(scenes)}")
-    weights = np.array([r[5] for r in rows], dtype=float)
-    layout_name, n_app, n_leave, n_left, n_right, _ = rows[rng.choice(len(rows), p=weights / weights.sum())]
-    scene = _jitter_scene(scenes[layout_name], cfg.jitter, rng)
-    lay = scene.layout
-    w, wc = lay.road_width, lay.cross_road_width
-    lane = -w / 4 + float(rng.uniform(-0.3, 0.3))
-    emerge = cfg.emerge_time
-    if ego == "static":
-        ego_x = -float(rng.uniform(*cfg.ego_static_distance))
-        ego_spec = EgoSpec(waypoints=((ego_x, lane), (ego_x + 1.0, lane)), speed_knots=((0.0, 0.0),))
-    else:
-        ego_spec, reach = _dynamic_ego(lay, layout_name, lane, cfg, rng)
-        # hidden pedestrians step out shortly before the ego reaches the junction: the hazard
-        b0, b1 = cfg.emerge_before_reach
-        last = cfg.duration - 1.0
-        emerge = (min(max(0.3, reach - b1), last - 0.3), min(max(0.6, reach - b0), last))
-        ego_x = ego_spec.waypoints[0][0]
-    kinds = ["los_approach"] * n_app + ["los_leave"] * n_leave + ["nlos_left"] * n_left + ["nlos_right"] * n_right
-    peds = tuple(_pedestrian(k, lay, ego_x, emerge, cfg, rng) for k in kinds)
-    return ScenarioSpec(scene=scene, ego=ego_spec, pedestrians=peds, kinds=tuple(kinds), duration=cfg.duration)
+    last, name = "", ""
+    for _ in range(cfg.max_tries):
+        name, kinds = draw_roles(scenes, rng, layout, cfg.pedestrians)
+        try:
+            return _place(_jitter_scene(scenes[name], cfg.jitter, rng), kinds, ego, cfg, rng)
+        except _Unplaceable as exc:
+            last = str(exc)
+        except FieldError as exc:  # the jitter made the geometry impossible (a road too narrow, say)
+            last = f"the jittered scene is impossible: {exc}"
+        if rejected is not None:
+            rejected(last)
+    raise ScenarioError(f"scene {name!r}: no valid ego-{ego} scenario in {cfg.max_tries} tries; the last one failed: {last}")
 
 
 def demo_scenario(scene: SceneSpec, rng: np.random.Generator, ego_speed_kmh: float = 0.0) -> ScenarioSpec:
-    """A T-junction scenario with one hidden pedestrian in each branch and one in line of sight.
-
-    The ego waits (or drives at ``ego_speed_kmh``: straight on in B2, turning right in B1) on the
-    approach road; the hidden pedestrians walk out of the side branches across the junction.
-    Speeds and start points come from ``rng``.
-    """
-    lay = scene.layout
-    if lay is None:
-        raise ValueError(f"scene {scene.name!r}: the demo scenario needs a t_junction layout")
-    wc, w = lay.cross_road_width, lay.road_width
-    speed = rng.uniform(0.8, 1.8, 3)
-    left_x, right_x = rng.uniform(0.3, 0.7) * wc, rng.uniform(0.3, 0.7) * wc
-    phases = rng.uniform(0, 2 * np.pi, 3)
-    peds = (
-        PedestrianSpec(waypoints=((left_x, w / 2 + 9.0), (left_x, -w / 2 - 8.0)), speed=float(speed[0]), gait_phase=float(phases[0])),
-        PedestrianSpec(waypoints=((right_x, -w / 2 - 11.0), (right_x, w / 2 + 8.0)), speed=float(speed[1]), gait_phase=float(phases[1])),
-        PedestrianSpec(waypoints=((-7.0, w / 4), (3.0, w / 4)), speed=float(speed[2]), gait_phase=float(phases[2])),
-    )
-    v = ego_speed_kmh / 3.6
-    if v == 0:
-        # close enough to the junction that reflections off the far side stay within 17.92 m
-        ego = EgoSpec(waypoints=((-9.0, -w / 4), (0.0, -w / 4)), speed_knots=((0.0, 0.0),))
-    else:
-        start = (-lay.approach_length + 4.0, -w / 4)
-        if lay.far_side == "open":  # B2: straight on into the opposite road
-            route = (start, (wc + lay.far_road_length - 2.0, -w / 4))
-        else:  # B1: the frontal wall closes the road, turn right into the right branch
-            route = (start, (wc / 4, -w / 4), (wc / 4, -lay.half_extent + 2.0))
-        ego = EgoSpec(waypoints=route, speed_knots=((0.0, v),), corner_radius=4.0)
-    kinds = ("nlos_left", "nlos_right", "los_leave")
-    return ScenarioSpec(scene=scene, ego=ego, pedestrians=peds, kinds=kinds, duration=10.0)
+    """One hidden pedestrian coming from each side and one in line of sight; the ego waits (or
+    drives at ``ego_speed_kmh``) on the approach road. Placed like :func:`sample_scenario`."""
+    v = float(ego_speed_kmh)
+    cfg = SamplerConfig(ego_speed_mean_kmh=v, ego_speed_sd_kmh=0.0, ego_speed_min_kmh=v, ego_speed_max_kmh=max(v, 0.1))
+    last = ""
+    for _ in range(cfg.max_tries):
+        try:
+            return _place(scene, ["nlos_left", "nlos_right", "los_leave"], "dynamic" if v > 0 else "static", cfg, rng)
+        except _Unplaceable as exc:
+            last = str(exc)
+    raise ScenarioError(f"scene {scene.name!r}: no valid demo scenario in {cfg.max_tries} tries; the last one failed: {last}")

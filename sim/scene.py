@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Iterable
 import numpy as np
 
 from .geometry import convex_clip, cross2
+from .layout import PARKED_CAR_MATERIAL, T_JUNCTION_WALLS, Junction, TJunction, WallOverride
 from .schema import ConfigError, FieldError, Schema, from_dict, load_toml, spec
 
 if TYPE_CHECKING:  # trimesh takes half a second to import: only mesh files need it
@@ -29,6 +30,8 @@ __all__ = [
     "Material",
     "WallOverride",
     "TJunction",
+    "Junction",
+    "T_JUNCTION_WALLS",
     "WallSpec",
     "ObjectSpec",
     "SceneSpec",
@@ -41,7 +44,7 @@ __all__ = [
     "BUILTIN_SCENES",
     "builtin_scene",
     "layout_name",
-    "scenes_by_layout",
+    "load_scenes",
     "OBJECT_KINDS",
 ]
 
@@ -85,89 +88,9 @@ BUILTIN_MATERIALS: dict[str, Material] = {
     "steel_panel": Material(0.45, -2.0, 8.0, (0.72, 0.76, 0.80), "corrugated"),
     # flat steel sheet (the frontal walls of the testbed): a better mirror than the corrugated panels
     "steel_sheet": Material(0.80, -2.0, 8.0, (0.80, 0.82, 0.84), "plain"),
+    # painted car bodies (parked cars): curved sheet metal, strongly reflective
+    "car_paint": Material(0.70, -10.0, 4.0, (0.16, 0.22, 0.36), "plain"),
 }
-
-
-@dataclass(frozen=True)
-class WallOverride(Schema):
-    """Changes to one wall of a layout.
-
-    ``offset`` moves the road-facing face along its normal, away from the road when positive;
-    ``angle_deg`` rotates the wall about the middle of that face (counter-clockwise);
-    ``trim_start``/``trim_end`` shorten (positive) or lengthen (negative) the wall at its ends;
-    ``gaps`` are openings as ``[from, to]`` distances along the wall from its start.
-    """
-
-    offset: float = spec(0.0, min=-2.0, max=20.0)
-    angle_deg: float = spec(0.0, min=-45.0, max=45.0)
-    trim_start: float = spec(0.0, min=-20.0, max=50.0)
-    trim_end: float = spec(0.0, min=-20.0, max=50.0)
-    height: float | None = spec(None, gt=0.0, max=50.0)
-    thickness: float | None = spec(None, gt=0.0, max=5.0)
-    material: str | None = None
-    gaps: tuple[tuple[float, float], ...] = spec((), min=0.0)
-
-    def _check(self) -> None:
-        for i, (a, b) in enumerate(self.gaps):
-            if not a < b:
-                raise FieldError(f"gaps[{i}]", f"expected [from, to] with from < to, got [{a}, {b}]")
-
-
-#: Wall names of the t_junction layout, each running from ``start`` to ``end`` as documented.
-T_JUNCTION_WALLS = (
-    "ego_left",  # along the ego road, left; start at the road's beginning, end at the junction
-    "ego_right",
-    "corner_left",  # near face of the crossing road, left branch; start at the ego road
-    "corner_right",
-    "frontal",  # far face of the crossing road (far_side = "wall"); start at the right end
-    "frontal_left",  # far_side = "open": far face, left of the opposite road; start at the road
-    "frontal_right",
-    "far_left",  # far_side = "open": walls of the opposite road; start at the junction
-    "far_right",
-)
-
-
-@dataclass(frozen=True)
-class TJunction(Schema):
-    """The paper's T-junction testbed (about 53.5 m x 33.5 m, 5.5 m roads).
-
-    ``far_side = "wall"`` is layout B1 (a frontal wall closes the crossing road's far side);
-    ``"open"`` is B2 (an opposite road continues straight on). Widths are between wall faces.
-    """
-
-    far_side: str = spec("wall", choices=("wall", "open"))
-    road_width: float = spec(5.5, min=2.0, max=30.0)
-    cross_road_width: float = spec(5.5, min=2.0, max=30.0)
-    far_road_width: float = spec(5.5, min=2.0, max=30.0)
-    approach_length: float = spec(27.4, min=2.0, max=500.0)
-    branch_length: float = spec(23.7, min=1.0, max=500.0)
-    far_road_length: float = spec(12.0, min=1.0, max=500.0)
-    wall_height: float = spec(3.0, gt=0.0, max=50.0)
-    wall_thickness: float = spec(0.3, gt=0.0, max=5.0)
-    wall_material: str = "concrete"
-    sidewalk_width: float = spec(0.75, min=0.0, max=5.0)
-    curb_height: float = spec(0.12, min=0.0, max=0.5)
-    walls: dict[str, WallOverride] = spec(factory=dict)
-
-    def _check(self) -> None:
-        allowed = set(self._wall_names())
-        for name in self.walls:
-            if name not in allowed:
-                raise FieldError(
-                    f"walls.{name}",
-                    f"unknown wall for far_side = {self.far_side!r}; allowed walls: {', '.join(sorted(allowed))}",
-                )
-
-    def _wall_names(self) -> tuple[str, ...]:
-        common = ("ego_left", "ego_right", "corner_left", "corner_right")
-        if self.far_side == "wall":
-            return common + ("frontal",)
-        return common + ("frontal_left", "frontal_right", "far_left", "far_right")
-
-    @property
-    def half_extent(self) -> float:
-        """Half the testbed's width along y, from the ego road centre to a branch end (m)."""
-        return self.road_width / 2 + self.branch_length
 
 
 @dataclass(frozen=True)
@@ -224,27 +147,32 @@ class SceneSpec(Schema):
 
     name: str
     layout: TJunction | None = None
+    junction: Junction | None = None
     materials: dict[str, Material] = spec(factory=dict)
     walls: tuple[WallSpec, ...] = ()
     objects: tuple[ObjectSpec, ...] = ()
     ground_margin: float = spec(5.0, min=0.0, max=1000.0)
 
     def _check(self) -> None:
-        if self.layout is None and not self.walls and not self.objects:
-            raise FieldError("layout", "a scene needs a layout, walls or objects")
+        if self.layout is None and self.junction is None and not self.walls and not self.objects:
+            raise FieldError("layout", "a scene needs a layout, a junction, walls or objects")
+        if self.layout is not None and self.junction is not None:
+            raise FieldError("junction", "a scene has one layout: either [layout] (the T-junction testbed) or [junction]")
         known = set(BUILTIN_MATERIALS) | set(self.materials)
         uses = []
-        if self.layout is not None:
-            uses.append(("layout.wall_material", self.layout.wall_material))
-            uses += [(f"layout.walls.{n}.material", o.material) for n, o in self.layout.walls.items() if o.material]
+        for field, lay in (("layout", self.layout), ("junction", self.junction)):
+            if lay is not None:
+                uses.append((f"{field}.wall_material", lay.wall_material))
+                uses += [(f"{field}.walls.{n}.material", o.material) for n, o in lay.walls.items() if o.material]
         uses += [(f"walls[{i}].material", w.material) for i, w in enumerate(self.walls)]
         uses += [(f"objects[{i}].material", o.material) for i, o in enumerate(self.objects)]
         for path, name in uses:
             if name not in known:
                 raise FieldError(path, f"unknown material {name!r}; known materials: {', '.join(sorted(known))}")
         names = [w.name for w in self.walls] + [o.name for o in self.objects]
-        if self.layout is not None:
-            names += list(self.layout._wall_names())
+        for lay in (self.layout, self.junction):
+            if lay is not None:
+                names += list(lay._wall_names()) + [name for name, _, _ in lay.parked_boxes()]
         seen = set()
         for n in names:
             if n in seen:
@@ -376,21 +304,24 @@ def builtin_scene(name: str) -> Path:
 
 
 def layout_name(spec: SceneSpec) -> str:
-    """The paper's name of a T-junction layout: ``"B1"`` (frontal wall) or ``"B2"`` (open far side)."""
-    return "B1" if spec.layout.far_side == "wall" else "B2"
+    """The paper's name of a testbed layout, ``"B1"`` (frontal wall) or ``"B2"`` (open far side);
+    a scene of any other layout goes by its own name."""
+    if spec.layout is not None:
+        return "B1" if spec.layout.far_side == "wall" else "B2"
+    return spec.name
 
 
-def scenes_by_layout(paths: Iterable[str | Path] | None = None) -> dict[str, SceneSpec]:
-    """Scene files keyed by :func:`layout_name`, one per layout (the built-in ones without ``paths``)."""
+def load_scenes(paths: Iterable[str | Path] | None = None) -> dict[str, SceneSpec]:
+    """Scene files by scene name (the built-in testbeds B1 and B2 without ``paths``); the
+    scenario sampler needs roads, so each must have a ``[layout]`` or a ``[junction]``."""
     scenes: dict[str, SceneSpec] = {}
     for path in paths if paths is not None else [builtin_scene(n) for n in BUILTIN_SCENES]:
         spec_ = load_scene(path).spec
-        if spec_.layout is None:
-            raise ConfigError(f"{path}: field 'layout': the scenario sampler needs a t_junction layout")
-        name = layout_name(spec_)
-        if name in scenes:
-            raise ConfigError(f"{path}: a second scene with far_side = {spec_.layout.far_side!r}; give one per layout")
-        scenes[name] = spec_
+        if spec_.layout is None and spec_.junction is None:
+            raise ConfigError(f"{path}: field 'layout': the scenario sampler needs roads, a [layout] or a [junction]")
+        if spec_.name in scenes:
+            raise ConfigError(f"{path}: a second scene named {spec_.name!r}; every scene needs its own name")
+        scenes[spec_.name] = spec_
     return scenes
 
 
@@ -474,41 +405,17 @@ def _pieces(length: float, gaps: tuple[tuple[float, float], ...]) -> list[tuple[
     return [(a, b) for a, b in pieces if b - a > 1e-6]
 
 
-def _layout_walls(lay: TJunction) -> list[dict]:
-    """Road-facing face lines of the layout's walls before overrides.
-
-    Each wall: name, face start/end (2,), the unit normal of its road-facing side and, as
-    ``walk``, how far its sidewalk continues past the end to turn the corner.
-    """
-    w, wc, wf, t = lay.road_width, lay.cross_road_width, lay.far_road_width, lay.wall_thickness
-    y_end = lay.half_extent
-    walls = [
-        dict(name="ego_left", a=(-lay.approach_length, w / 2), b=(-t, w / 2), n=(0, -1), walk=t + lay.sidewalk_width),
-        dict(name="ego_right", a=(-lay.approach_length, -w / 2), b=(-t, -w / 2), n=(0, 1), walk=t + lay.sidewalk_width),
-        dict(name="corner_left", a=(0, w / 2), b=(0, y_end), n=(1, 0)),
-        dict(name="corner_right", a=(0, -w / 2), b=(0, -y_end), n=(1, 0)),
-    ]
-    if lay.far_side == "wall":
-        walls.append(dict(name="frontal", a=(wc, -y_end), b=(wc, y_end), n=(-1, 0)))
-    else:
-        walls += [
-            dict(name="frontal_left", a=(wc, wf / 2), b=(wc, y_end), n=(-1, 0)),
-            dict(name="frontal_right", a=(wc, -wf / 2), b=(wc, -y_end), n=(-1, 0)),
-            dict(name="far_left", a=(wc + t, wf / 2), b=(wc + lay.far_road_length, wf / 2), n=(0, -1)),
-            dict(name="far_right", a=(wc + t, -wf / 2), b=(wc + lay.far_road_length, -wf / 2), n=(0, 1)),
-        ]
-    return walls
-
-
-def _build_layout(b: _Builder, lay: TJunction) -> None:
-    for wall in _layout_walls(lay):
-        ov = lay.walls.get(wall["name"], WallOverride())
-        a, e, n = (np.array(wall[k], dtype=float) for k in ("a", "b", "n"))
+def _build_layout(b: _Builder, lay: TJunction | Junction, field: str) -> None:
+    """The layout's walls (with their overrides), sidewalks, curbs and parked cars; ``field``
+    names the layout in error messages."""
+    for wall in lay.wall_lines():
+        ov = lay.walls.get(wall.name, WallOverride())
+        a, e, n = (np.array(v, dtype=float) for v in (wall.a, wall.b, wall.n))
         a, e = a - ov.offset * n, e - ov.offset * n
         d = (e - a) / np.linalg.norm(e - a)
         a, e = a + ov.trim_start * d, e - ov.trim_end * d
         if np.dot(e - a, d) <= 1e-3:
-            raise ConfigError(f"{b.source}: field 'layout.walls.{wall['name']}': trims leave no wall")
+            raise ConfigError(f"{b.source}: field '{field}.walls.{wall.name}': trims leave no wall")
         if ov.angle_deg:
             mid = (a + e) / 2
             ang = math.radians(ov.angle_deg)
@@ -517,7 +424,7 @@ def _build_layout(b: _Builder, lay: TJunction) -> None:
         height = ov.height or lay.wall_height
         thick = ov.thickness or lay.wall_thickness
         material = ov.material or lay.wall_material
-        oid = b.add_object(wall["name"], "wall", material)
+        oid = b.add_object(wall.name, "wall", material)
         length = float(np.linalg.norm(e - a))
         d = (e - a) / length
         # the box lies on the side of the face away from the road
@@ -525,11 +432,13 @@ def _build_layout(b: _Builder, lay: TJunction) -> None:
         for s0, s1 in _pieces(length, ov.gaps):
             b.add_box(oid, _ccw(_oriented_box(a + s0 * d, a + s1 * d, thick, side)), 0.0, height, True)
         if lay.sidewalk_width > 0 and lay.curb_height > 0:
-            sid = b.add_object(f"{wall['name']}_sidewalk", "sidewalk", "paving")
-            e_walk = e + wall.get("walk", 0.0) * d
+            sid = b.add_object(f"{wall.name}_sidewalk", "sidewalk", "paving")
+            e_walk = e + wall.walk * d
             foot = _ccw(_oriented_box(a, e_walk, lay.sidewalk_width, -side))
             b.add_box(sid, foot, 0.0, lay.curb_height, False)
             b.curbs.append(np.array([a + lay.sidewalk_width * n, e_walk + lay.sidewalk_width * n]))
+    for name, foot, height in lay.parked_boxes():
+        b.add_box(b.add_object(name, "object", PARKED_CAR_MATERIAL), _ccw(foot), 0.0, height, True)
 
 
 def _ccw(poly: np.ndarray) -> np.ndarray:
@@ -701,7 +610,9 @@ def build_scene(spec_: SceneSpec, source: str = "<scene>") -> Scene:
     names = tuple(materials)
     b = _Builder(source=source, material_index={n: i for i, n in enumerate(names)})
     if spec_.layout is not None:
-        _build_layout(b, spec_.layout)
+        _build_layout(b, spec_.layout, "layout")
+    if spec_.junction is not None:
+        _build_layout(b, spec_.junction, "junction")
     for wall in spec_.walls:
         _build_wall(b, wall)
     scene_dir = Path(source).parent

@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+from sim.families import FAMILIES
 from sim.generate import GenerationConfig
 from sim.schema import FieldError, Schema, load_over, spec
 
@@ -29,7 +30,9 @@ class BenchConfig(Schema):
     pedestrian is scored in a frame when the radar returned at least this many points from it
     (fewer cannot form a cluster for any method), and counts as directly observed (early
     detection) from the first frame with this many 1st-bounce points; ``figure_frames``: Fig. 4
-    pictures per ego condition.
+    pictures per ego condition; ``ood_scenarios``: held-out scenarios of each of ``ood_families``
+    (alternately ego-static and ego-dynamic) the model trained on B1/B2 is scored on, out of
+    its training distribution (0: none).
     """
 
     scenarios: int | None = spec(16, min=1, max=100_000)
@@ -49,6 +52,8 @@ class BenchConfig(Schema):
     gate: float = spec(2.0, gt=0.0, max=100.0)
     min_points: int = spec(3, min=1, max=1000)
     figure_frames: int = spec(2, min=0, max=100)
+    ood_families: tuple[str, ...] = FAMILIES
+    ood_scenarios: int = spec(2, min=0, max=10_000)
 
     def _check(self) -> None:
         radar = self.generation.simulation.radar
@@ -57,6 +62,9 @@ class BenchConfig(Schema):
                 bev = cfg.data.bev
                 raise FieldError(f"{name}.data.bev", f"the grid x [{bev.x_min}, {bev.x_max}] m, y [{bev.y_min}, {bev.y_max}] m must "
                                  f"cover the radar's field of view ({radar.max_range:.2f} m, +/-{radar.fov_deg} deg)")
+        unknown = [f for f in self.ood_families if f not in FAMILIES]
+        if unknown:
+            raise FieldError("ood_families", f"unknown family {unknown[0]!r}; expected among {', '.join(FAMILIES)}")
         if len(set(self.held_out_layouts)) != len(self.held_out_layouts) or not set(self.held_out_layouts) <= {"B1", "B2"}:
             raise FieldError("held_out_layouts", f"expected distinct layouts among 'B1', 'B2', got {list(self.held_out_layouts)}")
 
@@ -70,6 +78,7 @@ FULL_BENCH = BenchConfig(
     ablation_epochs=2,
     ablation_frame_stride=8,
     ablation_model=QUICK,
+    ood_scenarios=8,
 )
 
 

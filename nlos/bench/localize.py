@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from sim.geometry import to_local
+from sim.labels import N_CLASSES
 from sim.scenario import EGO_KINDS
 
 from ..baselines.park import park
@@ -18,7 +19,7 @@ from ..baselines.scheiner import scheiner
 from ..data import FrameDataset, camera_rays, collate
 from ..datasets import Sequence
 from ..labels import radar_poses, radar_velocity
-from ..metrics import EarlyDetection, LocalizationScore, ratio_interval, reflector_errors
+from ..metrics import EarlyDetection, LocalizationScore, confusion, ratio_interval, reflector_errors
 from ..tracer import SOURCE_MIRRORED, Estimates, trace, trace_with_walls
 from ..train import TrainConfig
 from .config import BenchConfig
@@ -69,13 +70,15 @@ class _Reflectors:
 @dataclass
 class Localization:
     """Scores per method and ego condition (:meth:`LocalizationScore.result`), reflector errors
-    per ego condition and layout, early detection, mean runtimes (ms) and figure frames."""
+    per ego condition and layout, early detection, mean runtimes (ms), figure frames, and the
+    model's point confusion matrix of each sequence (``(ego, (C, C))`` by name)."""
 
     scores: dict
     reflectors: dict
     early: dict
     runtime_ms: dict
     frames: list[FigureFrame]
+    confusions: dict
 
 
 def _supported(instance: np.ndarray, mask: np.ndarray, n: int, min_points: int) -> np.ndarray:
@@ -90,8 +93,12 @@ def _walls_in_radar(seq: Sequence, pose: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence], bench: BenchConfig,
-             progress: Callable) -> Localization:
-    """Run every localizer on every frame of ``sequences`` (simulated: true poses and walls known)."""
+             progress: Callable, cluster: str = "pedestrian") -> Localization:
+    """Run every localizer on every frame of ``sequences`` (simulated: true poses and walls known).
+
+    ``cluster``: what the bootstrap intervals of the scores resample, ``"pedestrian"`` or
+    ``"scenario"`` (every pedestrian of a sequence together).
+    """
     dataset = FrameDataset(sequences, cfg.data, use_camera=cfg.uses_camera)
     scores = {m: {e: LocalizationScore(bench.gate) for e in EGO_KINDS} for m in METHODS}
     reflect = {e: {lay: _Reflectors() for lay in LAYOUTS} for e in EGO_KINDS}
@@ -99,6 +106,7 @@ def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence]
     learn_s, trace_s = [], []
     kept: list[FigureFrame] = []
     fallback: list[FigureFrame] = []
+    confusions = {s.name: (s.ego, np.zeros((N_CLASSES, N_CLASSES), dtype=np.int64)) for s in sequences}
     model.eval()
     rays_cache = {}
     for i in progress(range(len(dataset)), total=len(dataset), desc="localization"):
@@ -140,14 +148,15 @@ def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence]
         # directly observed: as many 1st-bounce points as any localizer needs for a cluster (a
         # single limb return past a wall end is not yet an observation a LOS detector could use)
         direct = _supported(inst, lab == 1, len(truth), bench.min_points)
-        ids = [(seq.name, p) for p in range(len(truth))]
+        confusions[seq.name][1][...] += confusion(pred, lab, N_CLASSES)
+        ids = [(seq.name, p) if cluster == "pedestrian" else seq.name for p in range(len(truth))]
         located = set()
         for name, e in results.items():
             matched = scores[name][seq.ego].add(e.position, truth, nlos, observed, ids=ids, group=seq.name)
             if name == "proposed":
                 located = set(matched)
         for p in range(len(truth)):
-            early.add(ids[p], float(seq.time[k]), bool(observed[p]), bool(nlos[p]), bool(direct[p]), p in located)
+            early.add((seq.name, p), float(seq.time[k]), bool(observed[p]), bool(nlos[p]), bool(direct[p]), p in located)
         mir = est.source == SOURCE_MIRRORED
         rpe, rae = reflector_errors(est.reflector_point[mir], est.reflector_normal[mir], est.cluster[mir], walls)
         if seq.layout in LAYOUTS:
@@ -167,4 +176,5 @@ def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence]
         early=early.result(),
         runtime_ms={"learning": 1e3 * float(np.mean(learn_s)), "tracing": 1e3 * float(np.mean(trace_s))},
         frames=kept + fallback,
+        confusions=confusions,
     )

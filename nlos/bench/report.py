@@ -22,6 +22,7 @@ from sim.schema import to_dict
 from sim.stats import PAPER
 
 from .config import BenchConfig
+from ..metrics import macro_f1_interval, point_metrics
 from .localize import LAYOUTS, Localization
 
 __all__ = ["Interval", "jsonable", "write_table", "write_tables", "summary"]
@@ -205,11 +206,32 @@ def _ablation_tables(out: Path, ablations: dict) -> list[str]:
     return [table4, table6]
 
 
-def write_tables(out: Path, cfg: BenchConfig, points: dict, loc: Localization, ablations: dict, quality: dict) -> str:
+def _ood_table(out: Path, ood: dict[str, Localization], cfg: BenchConfig) -> str:
+    rows = []
+    for family, loc in ood.items():
+        for e in EGO_KINDS:
+            r = loc.scores["proposed"][e]
+            cms = np.array([cm for ego, cm in loc.confusions.values() if ego == e] or [np.zeros((N_CLASSES, N_CLASSES))])
+            lo, hi = macro_f1_interval(cms)
+            rows.append([family, f"ego-{e}", *(Interval.of(r, k) for k in ("los_error_m", "nlos_error_m", "los_recall", "nlos_recall",
+                                                                       "false_positives_per_frame")),
+                         Interval(point_metrics(cms.sum(axis=0))["macro_f1"], lo, hi), len(cms), *_sizes(r)])
+    return write_table(out, "table5_ood", "Out of distribution: the model trained on B1/B2, scored on held-out junctions of "
+                       "each family (Table 5 columns)",
+                       ["family", "ego status", "LOS error (m)", "NLOS error (m)", "LOS recall", "NLOS recall",
+                        "false positives / frame", "point macro-F1", "scenarios", *_SIZE_COLUMNS], rows,
+                       f"{cfg.ood_scenarios} scenarios per family, alternately ego-static and ego-dynamic; members drawn from "
+                       f"each family's ranges (scenes/<family>.toml). {_INTERVALS}")
+
+
+def write_tables(out: Path, cfg: BenchConfig, points: dict, loc: Localization, ablations: dict, quality: dict,
+                 ood: dict[str, Localization]) -> str:
     """Every table of the paper's evaluation into ``out``; returns them as one Markdown text."""
     md = [_points_table(out, points), _reflector_table(out, loc), _system_table(out, loc),
           _localization_table(out, loc, cfg), _pcd_table(out, quality), *_ablation_tables(out, ablations),
           _fixed_geometry_table(out, loc)]
+    if ood:
+        md.append(_ood_table(out, ood, cfg))
     text = "\n".join(md)
     (out / "tables.md").write_text(text)
     return text
@@ -226,7 +248,7 @@ def _command() -> str:
 
 
 def summary(cfg: BenchConfig, data: Path, points: dict, fusion: dict, loc: Localization, ablations: dict, quality: dict,
-            figures: list[str], stages: dict) -> dict:
+            figures: list[str], stages: dict, ood: dict[str, Localization]) -> dict:
     """Every figure of the run with the command, configuration, code commit and package versions."""
     rt = loc.runtime_ms
     total = rt["learning"] + rt["tracing"]
@@ -253,6 +275,8 @@ def summary(cfg: BenchConfig, data: Path, points: dict, fusion: dict, loc: Local
                for m in ("pointnet2", "point_transformer")},
         },
         "fixed_geometry": scores("fixed_geometry"),
+        "out_of_distribution": {family: {e: {k: o.scores["proposed"][e][k] for k in _LOCALIZATION_KEYS} for e in EGO_KINDS}
+                                for family, o in ood.items()},
         "ablations": ablations,
         "pcd_quality": quality,
         "model": fusion,

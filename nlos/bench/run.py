@@ -14,8 +14,9 @@ from typing import Callable
 
 from sim.dataset import MANIFEST, read_manifest
 from sim.generate import check_dataset, generate
-from sim.scenario import EGO_KINDS, split_plan
-from sim.scene import scenes_by_layout
+from sim.families import builtin_family
+from sim.scenario import EGO_KINDS, PlannedScenario, split_plan
+from sim.scene import load_scenes
 from sim.stats import realism_report
 
 from ..datasets import open_dataset
@@ -55,11 +56,11 @@ def training_runs(cfg: BenchConfig) -> dict[str, TrainConfig]:
     return runs
 
 
-def estimate_minutes(cfg: BenchConfig, frames: int, held_out_frames: int, to_generate: int) -> float:
+def estimate_minutes(cfg: BenchConfig, frames: int, held_out_frames: int, to_generate: int, ood_frames: int = 0) -> float:
     """A rough duration of the whole run (minutes) from the work it holds (see the costs above)."""
     from ..train import QUICK
 
-    seconds = to_generate * _GENERATE_S + held_out_frames * _LOCALIZE_S
+    seconds = (to_generate + ood_frames) * _GENERATE_S + (held_out_frames + ood_frames) * _LOCALIZE_S
     train_frames = frames - held_out_frames
     def sizes(t: TrainConfig) -> tuple:
         return t.model.channels, t.model.image_channels, t.model.attention_layers, t.data.bev.resolution
@@ -87,7 +88,7 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
     wrap = progress or (lambda it, total, desc: it)
     t_start = time.perf_counter()
     data = Path(data) if data is not None else out / "data"
-    scenes = scenes_by_layout()
+    scenes = load_scenes()
     plan = split_plan(cfg.scenarios, cfg.held_out_layouts)
     frames_per = round(cfg.generation.sampler.duration * cfg.generation.simulation.radar.frame_rate_hz)
     held_frames = frames_per * sum(p.split in HELD_OUT for p in plan)
@@ -98,10 +99,12 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
     existing = len(manifest["scenarios"]) if manifest is not None else 0
     out.mkdir(parents=True, exist_ok=True)
     runs = training_runs(cfg)
-    minutes = estimate_minutes(cfg, frames_per * len(plan), held_frames, frames_per * max(0, len(plan) - existing))
+    ood_frames = frames_per * cfg.ood_scenarios * len(cfg.ood_families)
+    minutes = estimate_minutes(cfg, frames_per * len(plan), held_frames, frames_per * max(0, len(plan) - existing), ood_frames)
     log(f"nlos bench: {len(plan)} scenarios ({sum(p.split in HELD_OUT for p in plan)} held out) -> {len(runs)} trainings "
         f"(the fusion model, 2 learned baselines, {len(runs) - 3} ablations) -> localization with the tracer and 3 other "
-        f"localizers -> tables; roughly {minutes:.0f} min on a quiet 2-core machine{' (less with --reuse)' if reuse else ''}. "
+        f"localizers{f' -> {cfg.ood_scenarios} scenarios of each of {len(cfg.ood_families)} junction families' if ood_frames else ''} -> "
+        f"tables; roughly {minutes:.0f} min on a quiet 2-core machine{' (less with --reuse)' if reuse else ''}. "
         f"Data: {data}; runs: {out / 'runs'}; results: {out}")
 
     stages: dict[str, float] = {}
@@ -136,8 +139,21 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
     def run_localization() -> None:
         state["loc"] = localize(fitted["proposed"].model, fitted["proposed"].config, state["held"], cfg, wrap)
 
+    def out_of_distribution() -> None:
+        # every family's held-out scenarios, in data directories the bench owns
+        state["ood"] = {}
+        plan = [PlannedScenario(i, EGO_KINDS[i % 2], "eval") for i in range(cfg.ood_scenarios)]
+        for name in cfg.ood_families:
+            where = out / "data_ood" / name
+            generate(where, {name: builtin_family(name)}, plan, cfg.generation, cfg.seed, workers=cfg.workers,
+                     header={"created_by": CREATED_BY}, progress=lambda it, total: wrap(it, total=total, desc=f"generate {name}"))
+            state["ood"][name] = localize(fitted["proposed"].model, fitted["proposed"].config, open_dataset(where), cfg,
+                                          lambda it, total, desc: wrap(it, total=total, desc=f"{name} {desc}"))
+
     steps = [("generate", timed("generate_s", make_data)), *((name, fit(name, tcfg)) for name, tcfg in runs.items()),
              ("localize", timed("localize_s", run_localization))]
+    if cfg.ood_scenarios and cfg.ood_families:
+        steps.append(("ood", timed("ood_s", out_of_distribution)))
     for _, step in wrap(steps, total=len(steps), desc="bench (stages)"):
         step()
 
@@ -151,9 +167,9 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
     points = {name: fitted[name].held_out for name in ("proposed", "pointnet2", "point_transformer")}
     ablations = {name.removeprefix("ablation_"): f.held_out for name, f in fitted.items() if name.startswith("ablation_")}
     quality = realism_report(seq.recording() for seq in state["sequences"])
-    write_tables(out, cfg, points, loc, ablations, quality)
+    write_tables(out, cfg, points, loc, ablations, quality, state.get("ood", {}))
     stages["total_s"] = time.perf_counter() - t_start
     result = summary(cfg, data, points, {"params": proposed.params, "macs_per_frame": proposed.macs_per_frame},
-                     loc, ablations, quality, figures, stages)
+                     loc, ablations, quality, figures, stages, state.get("ood", {}))
     (out / "summary.json").write_text(json.dumps(result, indent=1) + "\n")
     return result

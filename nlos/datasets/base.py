@@ -23,6 +23,7 @@ class Sequence:
 
     Attributes:
         name: identifier (file name). ego: ``"static"``/``"dynamic"`` or None. split, layout: names.
+        family: the junction family of a simulated scene (``testbed`` for B1/B2), or None.
         time: (F,) s. offsets: (F + 1,). points: (N, 4) ``[x, y, doppler, rcs]`` (m, m/s, dBsm).
         labels: (N,) class ids 0-5, -1 unknown.
         odometry: (F, 3) ego ``[x, y, yaw]`` from odometry; pose: (F, 3) true ego pose.
@@ -55,6 +56,7 @@ class Sequence:
     pose: np.ndarray | None
     radar_mount: np.ndarray
     radar_height: float = 0.0
+    family: str | None = None
     images: np.ndarray | None = None
     semantic: np.ndarray | None = None
     camera: dict | None = None

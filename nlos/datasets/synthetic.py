@@ -55,6 +55,7 @@ def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None) -> l
                 ego=meta["ego"],
                 split=meta["split"],
                 layout=meta["layout"],
+                family=meta.get("family"),
                 time=f["time"],
                 offsets=f["radar_offsets"],
                 points=np.ascontiguousarray(pts[:, :4]),

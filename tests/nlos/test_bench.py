@@ -19,7 +19,7 @@ from sim.generate import GenerationConfig
 from sim.scenario import SamplerConfig
 
 TABLES = ("table2_points", "table3_reflectors", "table4_system", "table5_localization", "supp_table3_pcd",
-          "supp_table4_ablation", "supp_table6_qkv", "supp_table7_fixed_geometry")
+          "supp_table4_ablation", "supp_table6_qkv", "supp_table7_fixed_geometry", "table5_ood")
 
 
 @pytest.mark.slow
@@ -33,6 +33,7 @@ def test_bench_writes_every_table_summary_and_figure(tiny_dataset, tmp_path):
     # the fixture's generation settings, so the dataset is reused rather than regenerated
     generation = dataclasses.replace(GenerationConfig(), sampler=SamplerConfig(duration=1.0), camera=CameraConfig(width=64, height=32))
     cfg = BenchConfig(scenarios=4, held_out_layouts=(), seed=3, workers=1, generation=generation, train=tiny_train, baseline_epochs=1,
+                      ood_families=("cross", "y_junction"), ood_scenarios=2,
                       baseline_frame_stride=4, ablation_epochs=1, ablation_frame_stride=8, figure_frames=1)
     summary = run_bench(tmp_path / "out", cfg, data=tiny_dataset, log=lambda *a: None)
     out = tmp_path / "out"
@@ -50,6 +51,8 @@ def test_bench_writes_every_table_summary_and_figure(tiny_dataset, tmp_path):
             assert set(s["baselines"][name][ego]) >= {"los_error_m", "nlos_error_m", "nlos_recall", "false_positives_per_frame"}
     assert set(s["runtime_ms"]) >= {"learning", "tracing", "total"} and s["runtime_ms"]["total"] > 0
     assert "early_detection_s" in s and "command" in s and s["config"]["seed"] == 3
+    assert set(s["out_of_distribution"]) == {"cross", "y_junction"} and s["git_commit"] and "numpy" in s["versions"]
+    assert "interrupted" not in s and (out / "data_ood" / "cross" / "manifest.json").exists()
     assert set(s["ablations"]) == {"proposed", "no_camera", "no_aux_loss", "qkv_ccr", "qkv_crc", "qkv_crr", "qkv_rcc",
                                    "qkv_rcr", "qkv_rrc", "qkv_rrr"}
     for fig in s["figures"]:

@@ -55,3 +55,46 @@ def test_bad_training_config_names_the_field(tiny_dataset, tmp_path, capsys):
     assert main(["train", "--data", str(tiny_dataset), "--out", str(tmp_path / "r"), "--config", str(bad)]) == 2
     err = capsys.readouterr().err
     assert str(bad) in err and "model.query" in err
+
+
+def test_sweep_over_two_values_writes_a_row_each(tiny_dataset, tiny_config, tmp_path, capsys):
+    import csv
+
+    run = tmp_path / "run"
+    assert main(["train", "--data", str(tiny_dataset), "--out", str(run), "--config", str(tiny_config)]) == 0
+    cfg = tmp_path / "sweep.toml"
+    cfg.write_text("[generation]\ncamera_enabled = true\n[generation.sampler]\nduration = 1.0\n"
+                   "[generation.camera]\nwidth = 64\nheight = 32\n")
+    out = tmp_path / "sweep"
+    assert main(["sweep", "ego_speed", "--values", "0", "20", "--run", str(run), "--config", str(cfg), "--out", str(out),
+                 "--scenarios", "2"]) == 0
+    rows = list(csv.DictReader(open(out / "sweep_ego_speed.csv")))
+    assert [float(r["value"]) for r in rows] == [0.0, 20.0]
+    assert {"proposed.dynamic.nlos_recall", "proposed.dynamic.nlos_recall ci95 low", "scheiner.static.los_error_m",
+            "proposed.all.macro_f1", "proposed.early_detection_s"} <= set(rows[0])
+    summary = json.loads((out / "sweep_ego_speed_run.json").read_text())
+    assert summary["values"] == [0.0, 20.0] and len(summary["rows"]) == 2 and summary["git_commit"]
+    for name in summary["figures"]:
+        assert (out / name).read_bytes()[:4] == b"\x89PNG"
+    # the same seeded scenarios at both values: the scene geometries match, the ego speeds differ
+    from sim.dataset import read_scenario
+
+    for i in range(2):
+        metas = [read_scenario(out / "data" / f"ego_speed={v}" / f"scenario_0000{i}.npz").meta for v in (0.0, 20.0)]
+        assert metas[0]["scene"]["name"] == metas[1]["scene"]["name"]
+        assert metas[0]["scenario"]["ego"]["speed_knots"] != metas[1]["scenario"]["ego"]["speed_knots"]
+    assert "Sweep of ego_speed" in capsys.readouterr().out
+
+
+def test_an_unknown_sweep_parameter_is_one_line(tiny_dataset, tmp_path, capsys):
+    (tmp_path / "run").mkdir()
+    assert main(["sweep", "moon_phase", "--values", "1", "--run", str(tmp_path / "run")]) == 2
+    assert "unknown sweep parameter 'moon_phase'; expected one of ego_speed" in capsys.readouterr().err
+
+
+def test_the_sweep_help_lists_every_parameter(capsys):
+    from nlos.sweep import PARAMETERS
+
+    assert main(["sweep", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert all(name in text for name in PARAMETERS)

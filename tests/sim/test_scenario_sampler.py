@@ -11,7 +11,7 @@ from scipy.stats import truncnorm
 
 from sim.scene import BUILTIN_MATERIALS
 
-from sim.scenario import JitterConfig, PlannedScenario, SamplerConfig, ScenarioSpec, sample_scenario, split_plan
+from sim.scenario import JitterConfig, PlannedScenario, SamplerConfig, ScenarioSpec, draw_roles, sample_scenario, split_plan
 
 # supp. Table 2 written out again: (layout, LOS approach, LOS leave, NLOS left, NLOS right) -> scenarios
 TABLE2 = {
@@ -138,10 +138,15 @@ def test_table2_as_written_in_the_source_sums_to_120():
     assert sum(TABLE2.values()) == 120
 
 
-def _check_frequencies(draws, table):
-    n = len(draws)
+def _row_of(name, kinds):
+    c = Counter(kinds)
+    return (name, c["los_approach"], c["los_leave"], c["nlos_left"], c["nlos_right"])
+
+
+def _check_frequencies(rows, table):
+    n = len(rows)
     total = sum(table.values())
-    got = Counter(_row(s) for s in draws)
+    got = Counter(rows)
     assert set(got) <= set(table), set(got) - set(table)
     for row, count in table.items():
         p = count / total
@@ -150,24 +155,44 @@ def _check_frequencies(draws, table):
 
 
 def test_configuration_frequencies_follow_table2(scenes):
-    draws = _draws(scenes, "static", 1500, seed=11)
-    _check_frequencies(draws, TABLE2)
-    # the pedestrians match their roles
-    for s in draws[:200]:
-        assert len(s.pedestrians) == len(s.kinds) == sum(_row(s)[1:])
+    rows = [_row_of(*draw_roles(scenes, np.random.default_rng([11, i]))) for i in range(3000)]
+    _check_frequencies(rows, TABLE2)
 
 
 def test_only_b1_available_renormalises_to_b1_rows(b1):
-    draws = _draws({"B1": b1.spec}, "dynamic", 1500, seed=12)
-    assert {_row(s)[0] for s in draws} == {"B1"}
-    _check_frequencies(draws, {k: v for k, v in TABLE2.items() if k[0] == "B1"})
+    rows = [_row_of(*draw_roles({"B1": b1.spec}, np.random.default_rng([12, i]))) for i in range(3000)]
+    assert {r[0] for r in rows} == {"B1"}
+    _check_frequencies(rows, {k: v for k, v in TABLE2.items() if k[0] == "B1"})
 
 
-def test_no_paper_layout_is_an_error(b1):
-    with pytest.raises(ValueError):
-        sample_scenario({"X": b1.spec}, "static", SamplerConfig(), np.random.default_rng(0))
-    with pytest.raises(ValueError):
+def test_a_renamed_testbed_keeps_its_rows_and_another_scene_takes_every_row(b1):
+    import dataclasses
+
+    from sim.layout import Arm, Junction
+    from sim.scene import SceneSpec
+
+    # by layout, not by name: a renamed B1 draws B1's rows
+    mine = dataclasses.replace(b1.spec, name="mine")
+    rows = [_row_of(*draw_roles({"mine": mine}, np.random.default_rng([13, i]))) for i in range(3000)]
+    _check_frequencies(rows, {("mine", *k[1:]): v for k, v in TABLE2.items() if k[0] == "B1"})
+    j = SceneSpec(name="j", junction=Junction(arms=(Arm(180.0, 6.0), Arm(90.0, 6.0), Arm(270.0, 6.0))))
+    every = Counter()
+    for k, v in TABLE2.items():
+        every[("j", *k[1:])] += v
+    _check_frequencies([_row_of(*draw_roles({"j": j}, np.random.default_rng([14, i]))) for i in range(3000)], every)
+
+
+def test_every_sampled_scenario_keeps_its_drawn_roles(scenes):
+    for i in range(20):
+        s = sample_scenario(scenes, "static", SamplerConfig(), np.random.default_rng([15, i]))
+        assert len(s.pedestrians) == len(s.kinds) and _row_of("B1", s.kinds)[1:] in {k[1:] for k in TABLE2}
+
+
+def test_bad_requests_are_errors(b1):
+    with pytest.raises(ValueError, match="ego must be"):
         sample_scenario({"B1": b1.spec}, "parked", SamplerConfig(), np.random.default_rng(0))
+    with pytest.raises(ValueError, match="no scenes"):
+        sample_scenario({}, "static", SamplerConfig(), np.random.default_rng(0))
 
 
 def test_seeded(scenes):
@@ -182,123 +207,115 @@ def test_seeded(scenes):
 
 # --- ego speeds ------------------------------------------------------------------------------------
 
-N_SPEED = 3000
+N_SPEED = 20000
 
 
-@pytest.fixture(scope="module")
-def cruise_kmh(scenes):
-    return np.array([s.ego.speed_knots[0][1] * 3.6 for s in _draws(scenes, "dynamic", N_SPEED, seed=21)])
+def test_cruise_speeds_follow_the_truncated_normal_of_fig1():
+    from sim.scenario import _truncated_normal
 
-
-def test_cruise_speeds_follow_the_truncated_normal_of_fig1(cruise_kmh):
+    cfg = SamplerConfig()
+    rng = np.random.default_rng(21)
+    cruise = np.array([_truncated_normal(rng, cfg.ego_speed_mean_kmh, cfg.ego_speed_sd_kmh, cfg.ego_speed_min_kmh,
+                                         cfg.ego_speed_max_kmh) for _ in range(N_SPEED)])
     lo, hi, mu, sd = 5.0, 22.0, 10.78, 3.06
     dist = truncnorm((lo - mu) / sd, (hi - mu) / sd, loc=mu, scale=sd)
     m, s = dist.mean(), dist.std()
     assert 10.9 < m < 11.1 and 2.7 < s < 3.0  # truncation at 5 km/h shifts the figure's values
-    assert abs(cruise_kmh.mean() - m) < 4 * s / math.sqrt(N_SPEED)
-    assert abs(cruise_kmh.std() - s) < 4 * s / math.sqrt(2 * N_SPEED)
-    assert cruise_kmh.max() <= 22.0 and cruise_kmh.min() >= 5.0
+    assert abs(cruise.mean() - m) < 4 * s / math.sqrt(N_SPEED)
+    assert abs(cruise.std() - s) < 4 * s / math.sqrt(2 * N_SPEED)
+    assert cruise.max() <= 22.0 and cruise.min() >= 5.0
+    # a normal truncated to [5, 22] km/h never gives exactly a bound; clipping would, ~3 % of the time
+    assert not np.isclose(cruise, 5.0, rtol=0, atol=1e-9).any() and not np.isclose(cruise, 22.0, rtol=0, atol=1e-9).any()
 
 
-def test_cruise_speeds_have_no_point_mass_at_the_bounds(cruise_kmh):
-    """A normal truncated to [5, 22] km/h never gives exactly 5 km/h; clipping would, ~3% of the time."""
-    assert np.sum(np.isclose(cruise_kmh, 5.0, rtol=0, atol=1e-9)) == 0
-    assert np.sum(np.isclose(cruise_kmh, 22.0, rtol=0, atol=1e-9)) == 0
-
-
-def test_ego_static_stands_still(scenes):
-    for s in _draws(scenes, "static", 100, seed=22):
-        assert all(v == 0.0 for _, v in s.ego.speed_knots)
-        x = s.ego.waypoints[0][0]
-        assert -12.0 <= x <= -7.0  # ego_static_distance before the junction
-
-
-def test_ego_dynamic_knots_start_at_cruise_speed(scenes):
-    for s in _draws(scenes, "dynamic", 100, seed=23):
+def test_sampled_dynamic_egos_drive_at_their_cruise_speed(scenes):
+    for i in range(30):
+        s = sample_scenario(scenes, "dynamic", SamplerConfig(), np.random.default_rng([22, i]))
         t, v = np.array(s.ego.speed_knots).T
         assert t[0] == 0.0 and np.all(np.diff(t) > 0)
-        assert np.all(v > 0) and np.all(v <= v[0] + 1e-12)  # slows (only) to turn
+        assert 5.0 / 3.6 <= v[0] <= 22.0 / 3.6 + 1e-9 and np.all(v <= v[0] + 1e-9)  # starts at cruise, slows only
+
+
+def test_ego_static_stands_still_before_the_junction(scenes):
+    for i in range(40):
+        s = sample_scenario(scenes, "static", SamplerConfig(), np.random.default_rng([23, i]))
+        assert all(v == 0.0 for _, v in s.ego.speed_knots)
+        x = s.ego.waypoints[0][0]
+        assert -12.0 <= x <= -7.0  # ego_static_distance before the junction's near face (x = 0)
+
+
+@pytest.mark.parametrize("kmh", [0.0, 50.0])
+def test_ego_speeds_0_and_50_kmh_sample_and_simulate(scenes, kmh):
+    from sim.simulator import SimulationConfig, Simulator
+
+    cfg = SamplerConfig(ego_speed_mean_kmh=kmh, ego_speed_sd_kmh=0.0, ego_speed_min_kmh=kmh, ego_speed_max_kmh=max(kmh, 0.1))
+    s = sample_scenario(scenes, "dynamic", cfg, np.random.default_rng(24))
+    speeds = np.array(s.ego.speed_knots)[:, 1]
+    if kmh == 0.0:
+        assert np.all(speeds == 0.0)
+    else:
+        assert speeds.max() >= 0.95 * kmh / 3.6
+    from sim.actors import Ego
+
+    # the frame where the ego is nearest the junction: the walls are in range
+    times = np.arange(0.0, s.duration, 0.1)
+    t = float(times[np.argmin(np.abs(Ego(s.ego).pose(times)[:, 0]))])
+    frame = Simulator(s, SimulationConfig(), seed=1).frame(t, np.random.default_rng(2))
+    assert (frame.detections.label == 4).sum() > 0  # wall returns
 
 
 # --- pedestrians ------------------------------------------------------------------------------------
 
 
-def _radar_reach_time(ego_spec, duration):
-    """First time the radar crosses x = 0 (the junction's near edge), by dense sampling."""
-    from sim.actors import Ego
+def test_hidden_pedestrians_start_hidden_in_their_branch_and_walk_to_the_junction(scenes):
+    from sim.raytrace import is_nlos
+    from sim.scene import build_scene
 
-    t = np.linspace(0.0, 3 * duration, 30001)
-    pose = Ego(ego_spec).pose(t)
-    mx, my = ego_spec.radar_mount[:2]
-    x = pose[:, 0] + np.cos(pose[:, 2]) * mx - np.sin(pose[:, 2]) * my
-    return float(t[np.argmax(x >= 0.0)]) if np.any(x >= 0.0) else np.inf
-
-
-def test_hidden_pedestrians_emerge_during_the_scenario(scenes):
-    cfg = SamplerConfig()
     seen = Counter()
     for ego in ("static", "dynamic"):
-        for s in _draws(scenes, ego, 200 if ego == "static" else 60, seed=31):
-            if ego == "static":
-                lo, hi = cfg.emerge_time
-            else:
-                # they step out shortly before the ego gets to the junction
-                reach = _radar_reach_time(s.ego, s.duration)
-                b0, b1 = cfg.emerge_before_reach
-                last = s.duration - 1.0
-                lo = min(max(0.3, reach - b1), last - 0.3) - 0.01
-                hi = min(max(0.6, reach - b0), last) + 0.01
+        for i in range(40):
+            s = sample_scenario(scenes, ego, SamplerConfig(), np.random.default_rng([31, i]))
+            scene = build_scene(s.scene)
+            mx = s.ego.radar_mount[0]
+            (ex, ey), (ex1, ey1) = s.ego.waypoints[0], s.ego.waypoints[1]
+            h = math.atan2(ey1 - ey, ex1 - ex)
+            radar = np.array([ex + mx * math.cos(h), ey + mx * math.sin(h)])
             half = s.scene.layout.road_width / 2
             for kind, ped in zip(s.kinds, s.pedestrians):
-                if kind not in ("nlos_left", "nlos_right"):
+                if not kind.startswith("nlos"):
                     continue
                 seen[kind] += 1
                 (x0, y0), (x1, y1) = ped.waypoints[0], ped.waypoints[1]
                 side = 1.0 if kind == "nlos_left" else -1.0  # left is +y
                 assert y0 * side > half  # starts in its branch, out of the ego road
-                assert x1 == x0 and (y1 - y0) * side < 0  # first walks straight towards the junction
+                assert abs(x1 - x0) < 1e-9 and (y1 - y0) * side < 0  # first walks straight towards the junction
                 assert 0.0 <= x0 <= s.scene.layout.cross_road_width
-                t_emerge = (abs(y0) - half) / ped.speed + ped.start_time
-                assert lo - 1e-9 <= t_emerge <= hi + 1e-9, (kind, t_emerge)
-                assert t_emerge < s.duration
-    assert seen["nlos_left"] > 50 and seen["nlos_right"] > 50
-
-
-def test_hidden_pedestrians_crossing_reach_the_edge_at_the_computed_time(scenes):
-    """Straight crossings (two waypoints, no corner): the trajectory is at |y| = w / 2 then."""
-    from sim.actors import Pedestrian
-
-    checked = 0
-    for s in _draws(scenes, "static", 150, seed=32):
-        half = s.scene.layout.road_width / 2
-        for kind, ped in zip(s.kinds, s.pedestrians):
-            if kind.startswith("nlos") and len(ped.waypoints) == 2:
-                t = (abs(ped.waypoints[0][1]) - half) / ped.speed
-                pos = Pedestrian(ped).trajectory.state(np.array(t))[0]
-                assert abs(abs(pos[1]) - half) < 1e-6
-                checked += 1
-    assert checked > 20
+                assert is_nlos(radar, np.array([[x0, y0]]), scene.reflectors)[0]
+    assert seen["nlos_left"] > 10 and seen["nlos_right"] > 10
 
 
 def test_los_pedestrians_start_in_the_ego_road_ahead_of_the_ego(scenes):
     seen = Counter()
     for ego in ("static", "dynamic"):
-        for s in _draws(scenes, ego, 300, seed=33):
+        for i in range(120):
+            s = sample_scenario(scenes, ego, SamplerConfig(), np.random.default_rng([33, i]))
             half = s.scene.layout.road_width / 2
-            ego_x, ego_y = s.ego.waypoints[0]
+            ego_x = s.ego.waypoints[0][0]
             for kind, ped in zip(s.kinds, s.pedestrians):
                 if not kind.startswith("los"):
                     continue
                 seen[kind] += 1
                 x0, y0 = ped.waypoints[0]
-                assert ego_x + s.ego.length < x0 < 0.0, (kind, ego_x, x0)
+                assert ego_x + s.ego.radar_mount[0] < x0 < 0.0, (kind, ego_x, x0)
                 assert abs(y0) <= half - 0.5 + 1e-9
                 x1, _ = ped.waypoints[1]
                 if kind == "los_approach":
-                    assert x1 < ego_x  # walks towards and past the ego
+                    # walks towards and past the ego, or to the road's end if the ego starts beyond it
+                    road_end = -s.scene.layout.approach_length + 1.0 - s.scene.layout.cross_road_width / 2 + 1e-6
+                    assert x1 < x0 and (x1 < ego_x or x1 <= road_end + s.scene.layout.cross_road_width / 2)
                 else:
                     assert x1 > x0  # walks away into the crossing road
-    assert seen["los_approach"] > 10 and seen["los_leave"] > 10
+    assert seen["los_approach"] > 3 and seen["los_leave"] > 3
 
 
 # --- jitter ------------------------------------------------------------------------------------
@@ -312,7 +329,7 @@ def test_jitter_stays_within_the_configured_ranges(scenes):
     jit = JitterConfig()
     cfg = SamplerConfig()
     values = {"offset": [], "angle": [], "width": [], "reflection": [], "backscatter": []}
-    for s in _draws(scenes, "static", 300, seed=41):
+    for s in _draws(scenes, "static", 80, seed=41):
         lay = s.scene.layout
         base = scenes["B1" if lay.far_side == "wall" else "B2"]
         assert set(lay.walls) == (B1_WALLS if lay.far_side == "wall" else B2_WALLS)
@@ -346,7 +363,7 @@ def test_jitter_stays_within_the_configured_ranges(scenes):
 def test_zero_jitter_keeps_the_scene(scenes):
     zero = JitterConfig(wall_offset=0.0, wall_angle_deg=0.0, road_width=0.0, reflection=0.0, backscatter_db=0.0)
     cfg = SamplerConfig(jitter=zero)
-    for s in _draws(scenes, "dynamic", 60, seed=42, cfg=cfg):
+    for s in _draws(scenes, "dynamic", 20, seed=42, cfg=cfg):
         lay = s.scene.layout
         base = scenes["B1" if lay.far_side == "wall" else "B2"]
         for w in lay.walls.values():

@@ -50,11 +50,12 @@ def test_demo_scenarios_produce_every_class(name, classes, request):
 
 
 def test_ground_truth_nlos_follows_the_paper_rule(b1_static, b1):
-    f = b1_static.frame(2.0, np.random.default_rng(0))
-    expected = is_nlos(f.radar_pose[:2], f.pedestrians.position, b1.reflectors)
-    assert f.pedestrians.nlos.tolist() == expected.tolist()
+    for t in (0.0, 2.0, 5.0):
+        f = b1_static.frame(t, np.random.default_rng(0))
+        expected = is_nlos(f.radar_pose[:2], f.pedestrians.position, b1.reflectors)
+        assert f.pedestrians.nlos.tolist() == expected.tolist()
     # the demo starts with both branch pedestrians hidden and the one in the ego road visible
-    assert f.pedestrians.nlos.tolist() == [True, True, False]
+    assert b1_static.frame(0.0, np.random.default_rng(0)).pedestrians.nlos.tolist() == [True, True, False]
 
 
 def test_third_bounce_points_sit_at_the_mirror_image_of_the_pedestrian(b1):
