@@ -39,7 +39,7 @@ def measure(name: str, scenes_for, n: int, cfg: SamplerConfig) -> dict:
             failed += 1
     seconds = time.perf_counter() - t0
     rejected = sum(reasons.values())
-    attempts = n + rejected - failed * 0
+    attempts = n - failed + rejected
     return {"scenarios": n, "attempts": attempts, "rejected": rejected, "rejection_rate": rejected / attempts,
             "gave_up": failed, "scenarios_per_s": n / seconds, "reasons": dict(reasons.most_common())}
 

@@ -28,9 +28,10 @@ def turn_speed(curvature: float, limit: float, lateral_accel: float) -> float:
 def speed_limit(route: Route, s: np.ndarray, cruise: float, turn_limit: float, lateral_accel: float, brake: float,
                 accel: float) -> np.ndarray:
     """Highest speed (m/s) at arc lengths ``s`` (m): ``cruise`` on lines, the turn speed on arcs,
-    reached by braking at ``brake`` before each arc and left by accelerating at ``accel`` after it."""
+    reached by braking at ``brake`` before each arc and left by accelerating at ``accel`` after it,
+    and braking to a stop at the route's end (a route cut short by a wall ends there)."""
     s = np.asarray(s, dtype=np.float64)
-    v = np.full(s.shape, float(cruise))
+    v = np.minimum(float(cruise), np.sqrt(2 * brake * np.maximum(route.total_length - s, 0.0)))
     for start, length, k in zip(route.start_s, route.length, route.turn):
         if k == 0:
             continue

@@ -25,6 +25,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 
+from .geometry import cross2
 from .layout import RoadArm
 from .raytrace import is_nlos
 from .scene import Scene
@@ -40,6 +41,10 @@ CLEARANCE = 0.2
 #: How far (m) roads continue past the modelled arms: a driving ego may start or end beyond the
 #: scene's walls, on open road.
 ROAD_BEYOND = 500.0
+#: Lane offsets a driver tries, as fractions of the right-hand lane's offset from the centre line.
+LANE_SHIFTS = (1.0, 0.5, 0.0, -0.5, -1.0)
+#: Clear lane (m) past the junction and a car length that makes an arm an exit for the ego.
+EXIT_ROOM = 6.0
 
 
 def ego_footprint(pose: np.ndarray, length: float, width: float, front: float) -> np.ndarray:
@@ -107,6 +112,13 @@ class FreeSpace:
         p1 = o + (a.length if end is None else end) * u + side
         return Lane(arm, inbound, p1 if inbound else p0, p0 if inbound else p1)
 
+    def lanes(self, arm: int, inbound: bool, car_width: float, end: float | None = None) -> list[Lane]:
+        """The lanes of ``arm`` a driver tries in turn (from the junction centre to ``end``): the
+        right-hand lane, then further left (:data:`LANE_SHIFTS`), as a parked car or a tight
+        junction makes a driver use the whole road."""
+        offset = self.lane_offset(arm, car_width)
+        return [self.lane(arm, inbound, car_width, start=0.0, end=end, offset=f * offset) for f in LANE_SHIFTS]
+
     def corner(self, entry: Lane, exit: Lane) -> np.ndarray | None:
         """Where the entry lane's line meets the exit lane's line (None: they are collinear or
         parallel, a straight crossing)."""
@@ -124,16 +136,41 @@ class FreeSpace:
         heading_out = np.arctan2(*np.asarray(self.arms[exit].direction)[::-1])
         return float(np.angle(np.exp(1j * (heading_out - heading_in))))
 
+    def mouth(self, arm: int) -> float:
+        """Distance (m) from the junction centre along ``arm`` to where the other roads end."""
+        u = np.asarray(self.arms[arm].direction)
+        reach = 0.0
+        for j, other in enumerate(self.arms):
+            s = abs(float(cross2(u, np.asarray(other.direction))))
+            if j != arm and s > 0.1:
+                reach = max(reach, other.width / 2 / s)
+        return min(reach, self.arms[arm].length / 2)
+
+    def clear_length(self, start: np.ndarray, end: np.ndarray, radius: float, step: float = 0.25) -> float:
+        """How far (m) a disc of ``radius`` moves from ``start`` towards ``end`` (2,) before it
+        touches a solid (the whole distance when it never does), to ``step``."""
+        start, end = np.asarray(start, dtype=np.float64), np.asarray(end, dtype=np.float64)
+        length = float(np.linalg.norm(end - start))
+        d = np.append(np.arange(0.0, length, step), length)
+        hit = self.in_solid(start + d[:, None] / max(length, 1e-12) * (end - start), radius)
+        return float(max(d[np.argmax(hit)] - step, 0.0) if hit.any() else length)
+
+    def lane_clear(self, lane: Lane, car_width: float) -> float:
+        """How far (m) along ``lane`` a car of ``car_width`` drives before its side clearance
+        touches a solid."""
+        return self.clear_length(lane.start, lane.end, car_width / 2 + CLEARANCE / 2)
+
     def exits(self, entry: int, car_length: float, car_width: float) -> list[int]:
         """Arms the ego can leave the junction by from ``entry``: not a U-turn, and their lane
-        is clear of solids over the car's width (a closed branch is not an exit)."""
+        clear of solids over the car's width for at least ``EXIT_ROOM`` past the junction plus a
+        car length (a closed branch is not an exit; a far wall or a parked car further along only
+        shortens the route)."""
         out = []
         for k in range(len(self.arms)):
             if k == entry or abs(self.turn_angle(entry, k)) > math.radians(150):
                 continue
-            lane = self.lane(k, False, car_width, start=0.0)
-            corridor = LineString([lane.start, lane.end]).buffer(car_width / 2 + CLEARANCE / 2, cap_style="flat")
-            if not corridor.intersects(self._solids_union):
+            need = self.mouth(k) + car_length + EXIT_ROOM
+            if any(self.lane_clear(lane, car_width) >= need for lane in self.lanes(k, False, car_width, max(need, self.arms[k].length))):
                 out.append(k)
         return out
 

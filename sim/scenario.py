@@ -24,7 +24,6 @@ if TYPE_CHECKING:
 
 from .actors import Ego, EgoSpec, Pedestrian, PedestrianSpec
 from .driver import drive, obstacle_times, reach_time, speed_limit
-from .geometry import cross2
 from .route import Route
 from .scene import BUILTIN_MATERIALS, Material, SceneSpec, TJunction, WallOverride, build_scene, layout_name
 from .schema import FieldError, Schema, spec
@@ -309,17 +308,6 @@ class _Ego:
     cruise: float
 
 
-def _mouth(fs: FreeSpace, k: int) -> float:
-    """Distance (m) from the junction centre along arm ``k`` to where the other roads end."""
-    u = np.asarray(fs.arms[k].direction)
-    reach = 0.0
-    for j, arm in enumerate(fs.arms):
-        s = abs(float(cross2(u, np.asarray(arm.direction))))
-        if j != k and s > 0.1:
-            reach = max(reach, arm.width / 2 / s)
-    return min(reach, fs.arms[k].length / 2)
-
-
 def _along(fs: FreeSpace, k: int, distance: float, lateral: float) -> np.ndarray:
     """The point ``distance`` (m) from the centre along arm ``k``, ``lateral`` (m) to its left."""
     a = fs.arms[k]
@@ -332,19 +320,25 @@ def _ego(fs: FreeSpace, kind: str, cfg: SamplerConfig, rng: np.random.Generator)
     out by an open arm: straight on where the road continues (or turning right), else turning left or
     right; it starts at its cruise speed where cruising brings its radar to the junction after
     ``ego_reach_fraction`` of the duration, and brakes for the turn (lateral acceleration limit)."""
+    from .freespace import ego_footprint
+
     base = EgoSpec(waypoints=((0.0, 0.0), (1.0, 0.0)))
     front, car_w = base.radar_mount[0], base.width
-    mouth = _mouth(fs, 0)
+    mouth = fs.mouth(0)
     cruise = 0.0
     if kind == "dynamic":
         cruise = _truncated_normal(rng, cfg.ego_speed_mean_kmh, cfg.ego_speed_sd_kmh, cfg.ego_speed_min_kmh, cfg.ego_speed_max_kmh) / 3.6
     lateral = float(rng.uniform(-0.3, 0.3))
     if cruise == 0.0:
         d = mouth + float(rng.uniform(*cfg.ego_static_distance))
-        lane = fs.lane(0, True, car_w)
-        heading = (lane.end - lane.start) / np.linalg.norm(lane.end - lane.start)
-        p = _along(fs, 0, d, 0.0) + (lane.start - _along(fs, 0, float((lane.start - np.asarray(fs.arms[0].origin)) @ np.asarray(fs.arms[0].direction)), 0.0))
-        p = p + lateral * np.array([-heading[1], heading[0]])
+        for lane in fs.lanes(0, True, car_w):
+            heading = (lane.end - lane.start) / np.linalg.norm(lane.end - lane.start)
+            p = lane.end - d * heading + lateral * np.array([-heading[1], heading[0]])
+            pose = np.array([[*p, math.atan2(heading[1], heading[0])]])
+            if fs.on_road(ego_footprint(pose, base.length, car_w, front))[0]:
+                break
+        else:
+            raise _Unplaceable(f"no lane position {d:.1f} m before the junction is clear for the parked ego")
         spec_ = dataclasses.replace(base, waypoints=(tuple(p), tuple(p + heading)), speed_knots=((0.0, 0.0),))
         return _Ego(spec_, Route.from_waypoints(np.asarray(spec_.waypoints)), d, None, 0.0)
     exits = fs.exits(0, base.length, car_w)
@@ -359,7 +353,11 @@ def _ego(fs: FreeSpace, kind: str, cfg: SamplerConfig, rng: np.random.Generator)
         exit_arm = turns[int(rng.integers(len(turns)))]
     reach_goal = float(rng.uniform(*cfg.ego_reach_fraction)) * cfg.duration
     start = mouth + front + cruise * reach_goal
-    entry = fs.lane(0, True, car_w, start=0.0, end=max(start, mouth + front + 1.0))
+    far = max(start, mouth + front + 1.0)
+    # the approach lane that passes the parked cars on the way in
+    entry = next((lane for lane in fs.lanes(0, True, car_w, end=far) if fs.lane_clear(lane, car_w) >= far - mouth), None)
+    if entry is None:
+        raise _Unplaceable("parked cars block every lane of the approach road")
     side = lateral * np.array([-(entry.end - entry.start)[1], (entry.end - entry.start)[0]]) / np.linalg.norm(entry.end - entry.start)
     points, radius, route = _turn(fs, entry.start + side, entry, exit_arm, base, max(fs.arms[exit_arm].length,
                                   cruise * cfg.duration + 10.0), cfg.ego_turn_radius)
@@ -380,9 +378,13 @@ def _turn(fs: FreeSpace, start: np.ndarray, entry, exit_arm: int, car: EgoSpec, 
     swept body fits into the junction with: the right-hand lane, then further left (using the
     whole road, as a driver does in a tight junction), with the corner radius tried larger and
     smaller."""
-    offset = fs.lane_offset(exit_arm, car.width)
-    for f in (1.0, 0.5, 0.0, -0.5, -1.0):
-        exit = fs.lane(exit_arm, False, car.width, start=0.0, end=exit_length, offset=f * offset)
+    for exit in fs.lanes(exit_arm, False, car.width, end=exit_length):
+        # a far wall or a parked car along the exit lane ends the route a metre before the nose meets it
+        end = fs.lane_clear(exit, car.width) - car.radar_mount[0] - 1.0
+        if end < fs.mouth(exit_arm) + car.length:
+            continue
+        if end < exit_length:
+            exit = dataclasses.replace(exit, end=exit.start + (exit.end - exit.start) * end / exit_length)
         corner = fs.corner(entry, exit)
         if corner is None:
             points = [start, exit.end]
@@ -444,26 +446,31 @@ def _pedestrian(kind: str, fs: FreeSpace, ego: _Ego, emerge_window: tuple[float,
         k = _side_arm(fs, kind == "nlos_left")
         arm = fs.arms[k]
         lateral = float(rng.uniform(-1, 1)) * max(0.0, arm.width / 2 - 0.8)
-        mouth = _mouth(fs, k)
+        mouth = fs.mouth(k)
+        # how deep into the branch the walk is clear of solids (a far wall at an angle cuts it short)
+        deepest = mouth + fs.clear_length(_along(fs, k, mouth, lateral), _along(fs, k, arm.length - 1.0, lateral),
+                                          cfg.pedestrian_radius + 0.05)
         # the nearest start the walls hide from the radar, and the earliest emergence it allows
-        candidates = mouth + np.arange(0.25, arm.length - mouth - 1.0, 0.25)
+        candidates = mouth + np.arange(0.25, deepest - mouth, 0.25)
+        if not len(candidates):
+            raise _Unplaceable(f"a solid closes the branch a {kind} pedestrian would come from")
         hidden = fs.nlos(_radar_xy(ego.spec, np.array(0.0)), np.stack([_along(fs, k, d, lateral) for d in candidates]))
-        if not len(candidates) or not hidden.any():
+        if not hidden.any():
             raise _Unplaceable(f"no start in the branch hides a {kind} pedestrian from the radar")
         first_hidden = float(candidates[np.argmax(hidden)]) + 0.3
         # stepping out later than drawn where the walls hide only deeper starts
         emerge = max(float(rng.uniform(*emerge_window)), (first_hidden - mouth) / speed)
         distance = mouth + speed * emerge
-        if distance > arm.length - 1.0:
+        if distance > deepest:
             # further than the branch: wait at its end so that the pedestrian still steps out on time
-            start_time = (distance - arm.length + 1.0) / speed
-            distance = arm.length - 1.0
+            start_time = (distance - deepest) / speed
+            distance = deepest
         start = _along(fs, k, distance, lateral)
         if not fs.nlos(_radar_xy(ego.spec, np.array(0.0)), start[None])[0]:
             raise _Unplaceable(f"a hidden pedestrian ({kind}) would start in the radar's line of sight")
         opposite = _opposite(fs, k)
         if opposite is not None and rng.random() < cfg.crossing_share:  # cross into the opposite branch
-            route = (start, _along(fs, k, -(fs.arms[opposite].length - 1.0), lateral))
+            route = (start, _walk_end(fs, start, _along(fs, k, -(fs.arms[opposite].length - 1.0), lateral), cfg))
         else:  # turn into the ego road, towards the ego
             u0 = np.asarray(fs.arms[0].direction)
             n0 = np.array([-u0[1], u0[0]])
@@ -477,7 +484,7 @@ def _pedestrian(kind: str, fs: FreeSpace, ego: _Ego, emerge_window: tuple[float,
             route = (start, corner, end)
         return PedestrianSpec(waypoints=tuple(tuple(float(v) for v in p) for p in route), speed=speed, start_time=start_time,
                               gait_phase=phase, height=height, rcs_dbsm=rcs)
-    mouth = _mouth(fs, 0)
+    mouth = fs.mouth(0)
     ahead = ego.start - ego.spec.radar_mount[0]  # the ego's nose, m from the centre
     near = max(mouth + 1.0, ahead - float(rng.uniform(6.0, 9.0)))
     far = max(mouth + 0.5, near - float(rng.uniform(4.0, 8.0)))
@@ -488,10 +495,17 @@ def _pedestrian(kind: str, fs: FreeSpace, ego: _Ego, emerge_window: tuple[float,
     else:
         lateral = float(rng.uniform(-half, half))
         k = _side_arm(fs, lateral > 0)
-        route = (_along(fs, 0, near, lateral), _along(fs, 0, 0.0, lateral),
-                 _along(fs, k, fs.arms[k].length - 1.0, 0.0))
+        corner = _along(fs, 0, 0.0, lateral)
+        route = (_along(fs, 0, near, lateral), corner, _walk_end(fs, corner, _along(fs, k, fs.arms[k].length - 1.0, 0.0), cfg))
     return PedestrianSpec(waypoints=tuple(tuple(float(v) for v in p) for p in route), speed=speed, gait_phase=phase,
                           height=height, rcs_dbsm=rcs)
+
+
+def _walk_end(fs: FreeSpace, start: np.ndarray, end: np.ndarray, cfg: SamplerConfig) -> np.ndarray:
+    """Where a walk from ``start`` towards ``end`` stops: ``end``, or short of the first solid."""
+    length = float(np.linalg.norm(end - start))
+    clear = fs.clear_length(start, end, cfg.pedestrian_radius + 0.05)
+    return end if clear >= length else start + (end - start) * clear / length
 
 
 def _pedestrians(kinds: list[str], fs: FreeSpace, ego: _Ego, emerge: tuple[float, float], cfg: SamplerConfig,

@@ -53,6 +53,30 @@ def test_exits_follow_the_open_arms(b1, b2, fs_b1):
     assert FreeSpace(build_scene(closed)).exits(0, 4.5, 1.8) == [1]
 
 
+def test_clear_length_by_hand(fs_b1):
+    # from the approach road's centre towards the frontal wall (the cross road spans x = 0 to 5.5):
+    # a disc of 0.5 m touches the face after 10 m, so it moves freely the step before that
+    assert fs_b1.clear_length(np.array([-5.0, 0.0]), np.array([20.0, 0.0]), 0.5) == pytest.approx(9.75)
+    assert fs_b1.clear_length(np.array([-5.0, 0.0]), np.array([-1.0, 0.0]), 0.5) == pytest.approx(4.0)
+
+
+def test_a_parked_car_in_the_exit_lane_leaves_the_arm_an_exit_by_the_other_lane():
+    j = Junction(arms=(Arm(180, 7, 30), Arm(90, 7, 25)), parked=(ParkedCar(1, "right", 12.0),))
+    fs = FreeSpace(build_scene(SceneSpec(name="p", junction=j)))
+    right = fs.lane(1, False, 1.8, end=25.0)
+    assert fs.lane_clear(right, 1.8) < 12.0  # the right-hand lane runs into the car
+    assert fs.exits(0, 4.5, 1.8) == [1]
+    assert any(fs.lane_clear(lane, 1.8) == pytest.approx(25.0) for lane in fs.lanes(1, False, 1.8, 25.0))
+
+
+def test_a_far_wall_across_the_branches_closes_them():
+    # the T's far wall 2 m past the branch: no lane leaves the junction for 6 m past a car length
+    j = Junction(arms=(Arm(180, 6, 30), Arm(90, 6, 25), Arm(270, 6, 25)))
+    walls = (WallSpec(name="block_l", start=(-1.0, 6.0), end=(5.0, 6.0)), WallSpec(name="block_r", start=(-1.0, -6.0), end=(5.0, -6.0)))
+    fs = FreeSpace(build_scene(SceneSpec(name="b", junction=j, walls=walls)))
+    assert fs.exits(0, 4.5, 1.8) == []
+
+
 def test_parked_cars_and_boxes_are_solids_off_the_road(b1):
     spec = dataclasses.replace(b1.spec, objects=(ObjectSpec(name="bollard", position=(-10.0, 2.0, 0.0), size=(0.3, 0.3, 1.0)),
                                                    ObjectSpec(name="sign", position=(-12.0, 2.0, 2.5), size=(0.5, 0.5, 0.5))))
