@@ -48,8 +48,8 @@ class FamilySpec(Schema):
     """
 
     family: str = spec("t_junction", choices=FAMILIES)
-    approach_width: tuple[float, float] = spec((4.5, 8.0), min=3.0, max=10.0)
-    branch_width: tuple[float, float] = spec((4.5, 8.0), min=3.0, max=10.0)
+    approach_width: tuple[float, float] = spec((3.0, 10.0), min=3.0, max=10.0)
+    branch_width: tuple[float, float] = spec((3.0, 10.0), min=3.0, max=10.0)
     approach_length: tuple[float, float] = spec((30.0, 40.0), min=10.0, max=200.0)
     branch_length: tuple[float, float] = spec((25.0, 35.0), min=10.0, max=200.0)
     setback: tuple[float, float] = spec((0.0, 2.0), min=0.0, max=10.0)
