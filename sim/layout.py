@@ -104,7 +104,20 @@ T_JUNCTION_WALLS = (
 
 
 @dataclass(frozen=True)
-class TJunction(Schema):
+class _Buildings(Schema):
+    """What every junction layout shares: its walls' defaults (m), the sidewalks along them and
+    the per-wall overrides by wall name."""
+
+    wall_height: float = spec(3.0, gt=0.0, max=50.0)
+    wall_thickness: float = spec(0.3, gt=0.0, max=5.0)
+    wall_material: str = "concrete"
+    sidewalk_width: float = spec(0.75, min=0.0, max=5.0)
+    curb_height: float = spec(0.12, min=0.0, max=0.5)
+    walls: dict[str, WallOverride] = spec(factory=dict)
+
+
+@dataclass(frozen=True)
+class TJunction(_Buildings):
     """The paper's T-junction testbed (about 53.5 m x 33.5 m, 5.5 m roads).
 
     ``far_side = "wall"`` is layout B1 (a frontal wall closes the crossing road's far side);
@@ -118,12 +131,6 @@ class TJunction(Schema):
     approach_length: float = spec(27.4, min=2.0, max=500.0)
     branch_length: float = spec(23.7, min=1.0, max=500.0)
     far_road_length: float = spec(12.0, min=1.0, max=500.0)
-    wall_height: float = spec(3.0, gt=0.0, max=50.0)
-    wall_thickness: float = spec(0.3, gt=0.0, max=5.0)
-    wall_material: str = "concrete"
-    sidewalk_width: float = spec(0.75, min=0.0, max=5.0)
-    curb_height: float = spec(0.12, min=0.0, max=0.5)
-    walls: dict[str, WallOverride] = spec(factory=dict)
 
     def _check(self) -> None:
         allowed = set(self._wall_names())
@@ -242,7 +249,7 @@ def _intersect(p: np.ndarray, u: np.ndarray, q: np.ndarray, v: np.ndarray) -> np
 
 
 @dataclass(frozen=True)
-class Junction(Schema):
+class Junction(_Buildings):
     """Straight arms meeting at the origin, buildings between them (see the module docstring).
 
     Walls are named ``a{i}_left`` / ``a{i}_right`` (along arm ``i``'s left or right edge, looking
@@ -253,12 +260,6 @@ class Junction(Schema):
 
     arms: tuple[Arm, ...] = spec((Arm(180.0), Arm(90.0), Arm(270.0)), min_length=2)
     far_wall: FarWall | None = None
-    wall_height: float = spec(3.0, gt=0.0, max=50.0)
-    wall_thickness: float = spec(0.3, gt=0.0, max=5.0)
-    wall_material: str = "concrete"
-    sidewalk_width: float = spec(0.75, min=0.0, max=5.0)
-    curb_height: float = spec(0.12, min=0.0, max=0.5)
-    walls: dict[str, WallOverride] = spec(factory=dict)
     parked: tuple[ParkedCar, ...] = ()
 
     def _check(self) -> None:
