@@ -193,7 +193,7 @@ def simulate_scenario(
         "frame_rate_hz": radar.frame_rate_hz,
         "radar": {"max_range": radar.max_range, "fov_deg": radar.fov_deg, "range_resolution": radar.range_resolution,
                   "doppler_resolution": radar.doppler_resolution, "max_doppler": radar.max_doppler,
-                  "mount": list(scenario.ego.radar_mount)},
+                  "mount": list(sim.scenario.ego.radar_mount)},
         "radar_points_columns": ["x", "y", "doppler", "rcs_dbsm", "snr_db"],
         "labels": list(LABEL_NAMES),
         "kinds": {**{k.name.lower(): int(k) for k in Kind}, "noise": KIND_NOISE},
@@ -205,7 +205,7 @@ def simulate_scenario(
                     "depth_scale": DEPTH_SCALE, "semantic_classes": list(SEMANTIC_CLASSES)}
                    if camera is not None else None),
         "lidar": to_dict(config.lidar) if lidar is not None else None,
-        "scenario": to_dict(scenario),
+        "scenario": to_dict(sim.scenario),
     }
     return meta, arrays
 
