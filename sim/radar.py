@@ -18,7 +18,7 @@ import numpy as np
 
 from .labels import Label
 from .raytrace import Kind, Returns
-from .schema import Schema, spec
+from .schema import FieldError, Schema, spec
 
 __all__ = ["ClutterConfig", "RadarConfig", "Detections", "detect", "SPEED_OF_LIGHT", "KIND_NOISE"]
 
@@ -26,6 +26,9 @@ SPEED_OF_LIGHT = 299_792_458.0
 #: Provenance kind of a false alarm (no scatterer at all).
 KIND_NOISE = 4
 
+
+#: What a radar mount ``[x, y, z, yaw_deg]`` may be: on a car-sized ego, above the ground.
+MOUNT_LIMITS = (("x (m)", -10.0, 10.0), ("y (m)", -5.0, 5.0), ("z (m)", 0.05, 5.0), ("yaw (deg)", -180.0, 180.0))
 
 #: Cosine-sum windows ``w(n) = sum_k (-1)^k a_k cos(2 pi k n / N)``: coefficients a_k.
 WINDOWS = {"rect": (1.0,), "hann": (0.5, 0.5), "blackman": (0.42, 0.5, 0.08)}
@@ -68,7 +71,13 @@ class ClutterConfig(Schema):
 
 @dataclass(frozen=True)
 class RadarConfig(Schema):
-    """Sensor and signal-processing parameters (SI units, angles in degrees at this boundary)."""
+    """Sensor and signal-processing parameters (SI units, angles in degrees at this boundary).
+
+    ``mount``: ``[x, y, z, yaw_deg]`` of the radar in the ego frame (x forward, y left, z up; m
+    and degrees, yaw counter-clockwise from straight ahead), placing the sensor on every simulated
+    ego whatever its scenario says; None keeps the scenario's ego mount (by default 3.6 m ahead of
+    the rear axle, 0.6 m up, looking forward).
+    """
 
     carrier_hz: float = spec(77e9, min=1e9, max=300e9)
     frame_rate_hz: float = spec(10.0, gt=0.0, max=1000.0)
@@ -96,6 +105,14 @@ class RadarConfig(Schema):
     angle_noise: float = spec(0.5, min=0.0, max=10.0)
     doppler_noise: float = spec(0.5, min=0.0, max=10.0)
     clutter: ClutterConfig = spec(factory=ClutterConfig)
+    mount: tuple[float, float, float, float] | None = None
+
+    def _check(self) -> None:
+        if self.mount is None:
+            return
+        for i, (name, lo, hi) in enumerate(MOUNT_LIMITS):
+            if not lo <= self.mount[i] <= hi:
+                raise FieldError(f"mount[{i}]", f"expected {name} in [{lo}, {hi}], got {self.mount[i]!r}")
 
     @property
     def wavelength(self) -> float:

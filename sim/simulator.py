@@ -81,13 +81,16 @@ class Simulator:
     """Simulates one scenario.
 
     Args:
-        scenario: scene, ego and pedestrians. config: fidelity and sensor.
+        scenario: scene, ego and pedestrians. config: fidelity and sensor; a configured radar
+            mount replaces the ego's (``scenario`` then holds the scenario as simulated).
         seed: seeds the static clutter layout (the same for every frame of the scenario).
         source: where the scene came from; relative mesh paths are resolved next to it.
     """
 
     def __init__(self, scenario: ScenarioSpec, config: SimulationConfig, seed: int, source: str = "<scenario>"):
         self.scene = build_scene(scenario.scene, source=source)
+        if config.radar.mount is not None:
+            scenario = replace(scenario, ego=replace(scenario.ego, radar_mount=config.radar.mount))
         self.scenario = scenario
         self.config = config
         self.tracer = Tracer(self.scene)
