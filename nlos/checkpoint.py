@@ -1,7 +1,8 @@
 """Run directories and their checkpoints: who may write a run, how a checkpoint is saved and read.
 
-A run directory (``nlos train --out RUN``) holds ``config.json``, ``metrics.jsonl`` and
-``best.pt``. Checkpoints are written atomically (a temporary file renamed into place) and read
+A run directory (``nlos train --out RUN``) holds ``config.json``, ``metrics.jsonl``, ``best.pt``
+(the best epoch's model) and ``last.pt`` (everything needed to continue after the last finished
+epoch: ``nlos train --resume RUN``). Checkpoints are written atomically (a temporary file renamed into place) and read
 with ``torch.load(..., weights_only=True)`` only: a file that cannot be read that way is refused
 with :class:`RunError`, never loaded unsafely.
 """
@@ -12,11 +13,13 @@ import os
 from pathlib import Path
 from typing import Any
 
-__all__ = ["RunError", "RUN_FILES", "CHECKPOINT", "claim_run", "save_checkpoint", "load_checkpoint"]
+__all__ = ["RunError", "RUN_FILES", "CHECKPOINT", "LAST", "claim_run", "save_checkpoint", "load_checkpoint"]
 
 CHECKPOINT = "best.pt"
+#: The resumable state after the last finished epoch.
+LAST = "last.pt"
 #: What a training run writes into its directory.
-RUN_FILES = ("config.json", "metrics.jsonl", CHECKPOINT)
+RUN_FILES = ("config.json", "metrics.jsonl", CHECKPOINT, LAST)
 
 
 class RunError(ValueError):
@@ -30,8 +33,8 @@ def claim_run(out: str | Path, force: bool = False) -> None:
         raise RunError(f"{out}: not a directory")
     present = [name for name in RUN_FILES if (out / name).exists()]
     if present and not force:
-        raise RunError(f"{out}: already holds a run ({', '.join(present)}); use --force to replace it, "
-                       "or write to another --out")
+        raise RunError(f"{out}: already holds a run ({', '.join(present)}); use --resume {out} to continue it, "
+                       "--force to replace it, or write to another --out")
 
 
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:

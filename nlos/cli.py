@@ -23,6 +23,7 @@ from sim.labels import LABEL_NAMES
 from sim.schema import ConfigError
 
 from .checkpoint import RunError
+from .finetune import PARTS
 
 __all__ = ["main", "build_parser", "MAX_REFLECTIONS"]
 
@@ -97,6 +98,15 @@ def _directory(text: str) -> Path:
     if not path.is_dir():
         raise argparse.ArgumentTypeError(f"{text}: no such directory")
     return path
+
+
+def _run_or_checkpoint(text: str) -> Path:
+    path = Path(text)
+    if path.is_dir():
+        if not (path / "best.pt").is_file():
+            raise argparse.ArgumentTypeError(f"{text}: no best.pt in it: not a run of nlos train")
+        return path
+    return _file(text)
 
 
 def _new_or_directory(text: str) -> Path:
@@ -303,18 +313,45 @@ def _cmd_stats(args: argparse.Namespace) -> int:
     return 0
 
 
+def _with_init(args: argparse.Namespace, cfg):
+    """``cfg`` with the start that ``--init``, ``--freeze`` and ``--init-lr-scale`` give (over its ``[init]``)."""
+    given = {k: v for k, v in (("source", args.init and str(args.init)), ("freeze", args.freeze and tuple(args.freeze)),
+                               ("lr_scale", args.init_lr_scale)) if v is not None}
+    if not given:
+        return cfg
+    # a new source is a new start: the configuration's expected hash was the old source's
+    sha = {"sha256": ""} if "source" in given else {}
+    return dataclasses.replace(cfg, init=dataclasses.replace(cfg.init, **given, **sha))
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from .checkpoint import claim_run
+    from .checkpoint import LAST, claim_run
     from .train import load_train_config, train
 
-    cfg = load_train_config(args.config, quick=args.quick)
-    claim_run(args.out, args.force)
-    summary = train(_open(args), args.out, cfg, progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=False),
-                    force=args.force)
+    run = args.out or args.resume
+    if args.resume:
+        clash = [flag for flag, on in (("--init", args.init), ("--freeze", args.freeze), ("--init-lr-scale", args.init_lr_scale),
+                                       ("--force", args.force)) if on]
+        if clash:
+            raise ConfigError(f"--resume continues {run} as it was started: {', '.join(clash)} cannot change it")
+        cfg = load_train_config(args.config, quick=args.quick) if args.config or args.quick else None
+    else:
+        cfg = _with_init(args, load_train_config(args.config, quick=args.quick))
+        claim_run(run, args.force)
+    try:
+        summary = train(_open(args), run, cfg, progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=False),
+                        force=args.force, resume=bool(args.resume))
+    except KeyboardInterrupt:
+        if not (Path(run) / LAST).exists():
+            raise _Interrupted(f"no epoch of {run} finished: nothing to resume") from None
+        reader = f" --source-config {args.source_config}" if args.source_config else ""
+        raise _Interrupted(f"{Path(run) / LAST} holds the last finished epoch; continue with: nlos train --data {args.data}"
+                           f"{reader} --resume {run}") from None
     held = summary["held_out"]["all"]
-    print(f"{args.out}: best epoch {summary['best_epoch']} of {cfg.epochs}, {summary['scored_on']}: accuracy {held['accuracy']:.3f}, "
+    epochs = json.loads((Path(run) / "config.json").read_text())["epochs"]
+    print(f"{run}: best epoch {summary['best_epoch']} of {epochs}, {summary['scored_on']}: accuracy {held['accuracy']:.3f}, "
           f"macro-F1 {held['macro_f1']:.3f}, surface IoU {held.get('surface_iou', float('nan')):.3f}; "
           f"{summary['params']:,} parameters, {summary['macs_per_frame'] / 1e9:.2f} GMACs per frame, "
           f"{summary['train_seconds']:.0f} s")
@@ -507,10 +544,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train", help="train the fusion model")
     _data_arguments(p)
-    p.add_argument("--out", type=_new_or_directory, required=True, help="run directory")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--out", type=_new_or_directory, help="run directory")
+    where.add_argument("--resume", type=_directory, metavar="RUN",
+                       help="continue an interrupted run after its last finished epoch, with its configuration and data")
     p.add_argument("--config", type=_file, help="training configuration (TOML), over the defaults or --quick")
     p.add_argument("--quick", action="store_true", help="the small configuration that trains in minutes")
     p.add_argument("--force", action="store_true", help="replace a run that OUT already holds")
+    p.add_argument("--init", type=_run_or_checkpoint, metavar="RUN_OR_CHECKPOINT",
+                   help="start from a run's weights (its best.pt, or a .pt file of nlos train): layers that fit by name "
+                        "and shape are loaded, the rest start fresh (listed in the log)")
+    p.add_argument("--freeze", nargs="+", choices=list(PARTS), metavar="PART",
+                   help=f"with --init: keep these loaded parts as they are ({', '.join(PARTS)})")
+    p.add_argument("--init-lr-scale", type=_number(0.0, 100.0, "(times --lr)", lo_open=True), metavar="S",
+                   help="with --init: the loaded layers learn at S times the learning rate (default 1)")
     _threads_argument(p)
     p.set_defaults(func=_cmd_train)
 

@@ -1,14 +1,17 @@
 """Training and evaluation of the fusion model (losses of Eq. 10, 14 and the semantic auxiliary).
 
 ``train`` writes ``RUN/config.json``, ``RUN/metrics.jsonl`` (one line per epoch: losses and
-validation metrics) and ``RUN/best.pt`` (the state dict with the best validation macro-F1, its
-configuration and metrics; load it with :func:`load_run`, which uses ``weights_only=True``).
-A directory that already holds a run is refused unless forced (:mod:`nlos.checkpoint`).
+validation metrics), ``RUN/best.pt`` (the state dict with the best validation macro-F1, its
+configuration and metrics; load it with :func:`load_run`, which uses ``weights_only=True``) and
+``RUN/last.pt`` (the state after the last finished epoch, which ``resume`` continues from). A
+directory that already holds a run is refused unless forced or resumed (:mod:`nlos.checkpoint`).
+A run may start from another run's weights (``TrainConfig.init``, :mod:`nlos.finetune`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import time
@@ -25,11 +28,11 @@ from sim.dataset import DatasetError
 from sim.labels import N_CLASSES
 from sim.schema import ConfigError, Schema, from_dict, load_over, spec, to_dict
 
-from .checkpoint import CHECKPOINT, RunError, claim_run, load_checkpoint, save_checkpoint
-
 from .bev import BevConfig
+from .checkpoint import CHECKPOINT, LAST, RunError, claim_run, load_checkpoint, save_checkpoint
 from .data import DataConfig, FrameDataset, collate
 from .datasets import Sequence, open_dataset
+from .finetune import InitConfig, freeze, initialise, param_groups, read_source, train_mode
 from .metrics import confusion, point_metrics, surface_metrics
 from .model import ARCHITECTURES, ModelConfig, build_model, count_parameters, macs_per_frame
 
@@ -50,7 +53,8 @@ class TrainConfig(Schema):
     PointNet++, Wu et al.'s point transformer) with its default size; ``aux_loss``: the semantic
     auxiliary loss (supp. Table 4 "w/o Aux loss" turns it off); ``class_weighting``: cross-entropy
     weights ``(median freq / freq)^0.5`` for the rare classes; ``train_frame_stride``: train on
-    every n-th frame only (quick ablations).
+    every n-th frame only (quick ablations); ``init``: the weights the run starts from, the parts
+    kept frozen and the loaded layers' learning rate (:class:`nlos.finetune.InitConfig`).
     """
 
     data: DataConfig = spec(factory=DataConfig)
@@ -67,6 +71,7 @@ class TrainConfig(Schema):
     seed: int = 0
     train_frame_stride: int = spec(1, min=1, max=1000)
     eval_frame_stride: int = spec(1, min=1, max=1000)
+    init: InitConfig = spec(factory=InitConfig)
 
     @property
     def uses_camera(self) -> bool:
@@ -168,59 +173,168 @@ def _jsonable(x):
     return x
 
 
+def _data_identity(sequences: list[Sequence]) -> str:
+    """What a resumed run must train on again: every sequence's name, split and size."""
+    blob = json.dumps([[s.name, s.split, s.n_frames, len(s.points)] for s in sequences])
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def _rng_state(loader: torch.Generator) -> dict:
+    """The random states a resumed run continues from: torch's, numpy's and the loader's shuffling."""
+    _, keys, pos, has_gauss, gauss = np.random.get_state()
+    return {"torch": torch.get_rng_state(), "loader": loader.get_state(),
+            "numpy": {"keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos), "has_gauss": int(has_gauss),
+                      "gauss": float(gauss)}}
+
+
+def _set_rng_state(state: dict, loader: torch.Generator) -> None:
+    torch.set_rng_state(state["torch"])
+    loader.set_state(state["loader"])
+    n = state["numpy"]
+    np.random.set_state(("MT19937", n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["gauss"]))
+
+
+def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
+    """Dotted fields whose values differ between two configuration dictionaries, ``a -> b``."""
+    out = []
+    for k in sorted(set(a) | set(b)):
+        x, y = a.get(k), b.get(k)
+        if isinstance(x, dict) and isinstance(y, dict):
+            out += _differences(x, y, f"{prefix}{k}.")
+        elif x != y:
+            out.append(f"{prefix}{k} {x!r} -> {y!r}")
+    return out
+
+
+#: What ``last.pt`` holds besides the model and its configuration.
+_RESUME_FIELDS = ("epoch", "optimizer", "scheduler", "rng", "best", "loaded", "data", "seconds")
+
+
+def _resumed(out: Path, cfg: TrainConfig | None) -> tuple[TrainConfig, dict]:
+    """The configuration and state of the run in ``out`` that ``--resume`` continues.
+
+    Raises:
+        RunError: nothing to resume, a finished run, or ``cfg`` not the run's (``init`` aside).
+    """
+    path = out / LAST
+    if not path.is_file():
+        why = ("it holds no run of nlos train" if not (out / "config.json").exists()
+               else "its run was written before runs could be resumed" if (out / CHECKPOINT).exists()
+               else "it was interrupted before its first epoch ended")
+        raise RunError(f"{path}: nothing to resume ({why}); train with --out {out} (--force replaces what is there)")
+    state = load_checkpoint(path, required=("model", "config", *_RESUME_FIELDS))
+    try:
+        saved = from_dict(TrainConfig, state["config"], source=f"{path} (its config)")
+    except ConfigError as exc:
+        raise RunError(str(exc)) from None
+    if cfg is not None:
+        diff = _differences(to_dict(saved), to_dict(dataclasses.replace(cfg, init=saved.init)))
+        if diff:
+            raise RunError(f"{out}: was started with another configuration ({'; '.join(diff[:3])}); --resume continues it "
+                           f"with its own (leave out --config and --quick), --out {out} --force replaces it")
+    if state["epoch"] >= saved.epochs:
+        raise RunError(f"{out}: the run finished ({state['epoch']} of {saved.epochs} epochs, best epoch "
+                       f"{state['best']['epoch']}): nothing to resume")
+    return saved, state
+
+
+def _start(model: torch.nn.Module, cfg: TrainConfig, state: dict | None, log) -> tuple[TrainConfig, tuple[str, ...]]:
+    """Put the starting weights into ``model``: the resumed state's, the ``init`` source's where
+    they fit, or none (the fresh ones). Returns the configuration (with the source's sha256 filled
+    in) and the names of the tensors loaded from the source."""
+    if state is not None:
+        model.load_state_dict(state["model"])
+        return cfg, tuple(state["loaded"])
+    if not cfg.init.source:
+        return cfg, ()
+    source = read_source(cfg.init.source, cfg.init.sha256)
+    loaded = initialise(model, source, cfg.architecture, log).loaded
+    return dataclasses.replace(cfg, init=dataclasses.replace(cfg.init, sha256=source.sha256)), loaded
+
+
 def train(
     data: str | Path | list[Sequence],
     out: str | Path,
-    cfg: TrainConfig,
+    cfg: TrainConfig | None,
     progress=None,
     log=print,
     force: bool = False,
+    resume: bool = False,
 ) -> dict:
     """Train on the ``train`` split and keep the best model by held-out macro-F1.
 
     Without held-out sequences (splits :data:`HELD_OUT`) the scores, and the choice of the best
     epoch, are on the training frames; the log, the metrics and the summary say so
-    (``scored_on``).
+    (``scored_on``). After every epoch ``last.pt`` keeps what a resumed run needs (model,
+    optimizer, scheduler, epoch, best so far, random states); a resumed run ends with the same
+    weights and metrics as one never stopped.
 
     Args:
         data: a dataset spec (see :func:`nlos.datasets.open_dataset`) or sequences.
-        out: the run directory; one that already holds a run is refused unless ``force``.
+        out: the run directory; one that already holds a run is refused unless ``force`` or ``resume``.
+        cfg: the configuration; with ``resume``, None takes the run's own and any other must be it
+            (``init`` aside: a resumed run keeps its start).
         progress: wraps the per-epoch batch iterator (e.g. ``tqdm``), given ``total=`` and ``desc=``.
+        resume: continue the run in ``out`` after its last finished epoch, on the same data.
     Returns:
         summary: params, MACs per frame, seconds, best epoch and its held-out metrics.
     """
     out = Path(out)
-    claim_run(out, force)
+    if resume:
+        cfg, state = _resumed(out, cfg)
+    else:
+        claim_run(out, force)
+        state = None
     torch.manual_seed(cfg.seed)
+    model = build_model(cfg)
+    cfg, loaded = _start(model, cfg, state, log)
+    n_params = count_parameters(model)
+    freeze(model, cfg.init.freeze, loaded)
     sequences = open_dataset(data) if not isinstance(data, list) else data
     train_seqs = [s for s in sequences if s.split in TRAIN_SPLITS]
     held_seqs = [s for s in sequences if s.split in HELD_OUT]
     if not train_seqs:
         raise DatasetError(f"{data}: no sequences in the training split {TRAIN_SPLITS}")
+    data_id = _data_identity(train_seqs + held_seqs)
+    if state is not None and state["data"] != data_id:
+        raise RunError(f"{out}: was trained on other data (scenario names, splits or sizes differ); resume it on its own --data")
     scored_on = "held-out frames" if held_seqs else "training frames"
     train_set = FrameDataset(train_seqs, cfg.data, use_camera=cfg.uses_camera, frame_stride=cfg.train_frame_stride)
     held_set = FrameDataset(held_seqs or train_seqs, cfg.data, use_camera=cfg.uses_camera)
-    model = build_model(cfg)
-    n_params = count_parameters(model)
     macs = macs_per_frame(model, collate([train_set[i] for i in range(min(2, len(train_set)))]))
-    log(f"model: {n_params:,} parameters, {macs / 1e9:.2f} GMACs per frame; "
+    frozen = f" ({count_parameters(model):,} trainable: {', '.join(cfg.init.freeze)} frozen)" if cfg.init.freeze else ""
+    log(f"model: {n_params:,} parameters{frozen}, {macs / 1e9:.2f} GMACs per frame; "
         f"{len(train_set)} training frames, {len(held_set)} {scored_on} scored after each epoch")
     if not held_seqs:
         log(f"no held-out split ({', '.join(HELD_OUT)}) in the data: every score below is on the training frames")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(to_dict(cfg), indent=1) + "\n")
+    if state is None:
+        out.mkdir(parents=True, exist_ok=True)
+        # a replaced run's checkpoints must not outlive it (--resume would continue the old state)
+        for name in (CHECKPOINT, LAST):
+            (out / name).unlink(missing_ok=True)
+        (out / "config.json").write_text(json.dumps(to_dict(cfg), indent=1) + "\n")
     weights = _class_weights(train_seqs) if cfg.class_weighting else None
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    opt = torch.optim.AdamW(param_groups(model, loaded, cfg.lr, cfg.init.lr_scale), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps = cfg.epochs * math.ceil(len(train_set) / cfg.batch_size)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=steps, pct_start=0.15)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=[g["lr"] for g in opt.param_groups], total_steps=steps, pct_start=0.15)
     gen = torch.Generator().manual_seed(cfg.seed)
     loader = DataLoader(train_set, batch_size=cfg.batch_size, shuffle=True, collate_fn=collate, generator=gen, drop_last=False)
     wrap = progress or (lambda it, total, desc: it)
-    best, best_epoch, best_metrics = -1.0, -1, None
-    t0 = time.perf_counter()
-    with open(out / "metrics.jsonl", "w") as log_file:
-        for epoch in range(cfg.epochs):
-            model.train()
+    first, seconds, best = 0, 0.0, {"score": -1.0, "epoch": -1, "metrics": None}
+    if state is not None:
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        _set_rng_state(state["rng"], gen)
+        first, seconds, best = state["epoch"], state["seconds"], state["best"]
+        # an epoch logged after the last resumable state is trained again
+        lines = (out / "metrics.jsonl").read_text().splitlines(keepends=True)[:first]
+        (out / "metrics.jsonl").write_text("".join(lines))
+        log(f"resuming {out} after epoch {first} of {cfg.epochs} (best so far: epoch {best['epoch']}, "
+            f"macro-F1 {best['score']:.3f})")
+    t0 = time.perf_counter() - seconds
+    with open(out / "metrics.jsonl", "w" if state is None else "a") as log_file:
+        for epoch in range(first, cfg.epochs):
+            train_mode(model, cfg.init.freeze)
             sums: dict[str, float] = {}
             n = 0
             for batch in wrap(loader, total=len(loader), desc=f"epoch {epoch + 1}/{cfg.epochs}"):
@@ -240,12 +354,16 @@ def train(
             log_file.flush()
             log(f"epoch {epoch + 1}: loss {record['loss']['total']:.3f}, {scored_on.removesuffix(' frames')} accuracy "
                 f"{metrics['all']['accuracy']:.3f}, macro-F1 {score:.3f}, surface IoU {metrics['all'].get('surface_iou', float('nan')):.3f}")
-            if score > best:
-                best, best_epoch, best_metrics = score, epoch + 1, metrics
+            if score > best["score"]:
+                best = {"score": score, "epoch": epoch + 1, "metrics": metrics}
                 save_checkpoint(out / CHECKPOINT, {"model": model.state_dict(), "config": to_dict(cfg), "epoch": epoch + 1,
                                                    "metrics": _jsonable(metrics), "scored_on": scored_on})
+            save_checkpoint(out / LAST, {"model": model.state_dict(), "config": to_dict(cfg), "epoch": epoch + 1,
+                                         "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "rng": _rng_state(gen),
+                                         "best": best, "loaded": list(loaded), "data": data_id,
+                                         "seconds": time.perf_counter() - t0})
     return {"params": n_params, "macs_per_frame": int(macs), "train_seconds": time.perf_counter() - t0,
-            "best_epoch": best_epoch, "held_out": best_metrics, "scored_on": scored_on}
+            "best_epoch": best["epoch"], "held_out": best["metrics"], "scored_on": scored_on}
 
 
 def load_run(run: str | Path) -> tuple[torch.nn.Module, TrainConfig, dict]:

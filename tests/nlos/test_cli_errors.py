@@ -11,12 +11,16 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import pytest
 import torch
 
 from nlos.cli import main
+from nlos.model import build_model
+from nlos.train import TrainConfig
+from sim.schema import from_dict, merge, to_dict
 
 from conftest import SCENES
 
@@ -51,6 +55,9 @@ def world(tmp_path_factory, tiny_dataset, tiny_train_toml):
     torch.save({"model": {}}, root / "run_noconfig" / "best.pt")
     (root / "run_badconfig").mkdir()
     torch.save({"model": {}, "config": {"epochs": "many"}}, root / "run_badconfig" / "best.pt")
+    torch.save({"model": {"sa1.mlp.0.weight": torch.zeros(4, 3)}, "config": {"architecture": "pointnet2"}}, root / "pointnet2.pt")
+    wide = from_dict(TrainConfig, merge(tomllib.loads(tiny_train_toml), {"model": {"channels": 12}}), source="wide")
+    torch.save({"model": build_model(wide).state_dict(), "config": to_dict(wide)}, root / "wide.pt")
     (root / "run_unsafe").mkdir()
     torch.save({"model": {}, "config": {}, "extra": Path("/etc")}, root / "run_unsafe" / "best.pt")
     (root / "foreign").mkdir()
@@ -65,6 +72,8 @@ def world(tmp_path_factory, tiny_dataset, tiny_train_toml):
 
 
 GEN = ["generate", "--config", "{root}/tiny_gen.toml"]
+TRAIN = ["train", "--data", "{root}/data", "--config", "{root}/tiny_train.toml"]
+RESUME = ["train", "--data", "{root}/data", "--resume", "{root}/run"]
 # (argv, status, a fragment of the one-line message); {root} is the world directory
 CASES = [
     (GEN + ["--out", "{root}/new", "--scenarios", "0"], 2, "--scenarios: expected an integer >= 1, got 0"),
@@ -105,7 +114,26 @@ CASES = [
     (["paths", "{root}/binary.toml", "--from", "-8,-1", "--to", "3,8"], 2, "not UTF-8 text"),
     (["scene", "{root}/adir.toml"], 2, "not a file"),
     (["train", "--data", "{root}/data", "--out", "{root}/run", "--config", "{root}/tiny_train.toml"], 2,
-     "already holds a run (config.json, metrics.jsonl, best.pt); use --force"),
+     "already holds a run (config.json, metrics.jsonl, best.pt, last.pt); use --resume {root}/run to continue it, --force"),
+    (TRAIN + ["--out", "{root}/new", "--resume", "{root}/run"], 2, "argument --resume: not allowed with argument --out"),
+    (["train", "--data", "{root}/data"], 2, "one of the arguments --out --resume is required"),
+    (RESUME + ["--force"], 2, "--resume continues {root}/run as it was started: --force cannot change it"),
+    (RESUME + ["--init", "{root}/run", "--freeze", "heads"], 2, "--init, --freeze cannot change it"),
+    (RESUME, 2, "{root}/run: the run finished (1 of 1 epochs, best epoch 1): nothing to resume"),
+    (RESUME + ["--quick"], 2, "was started with another configuration (batch_size 4 -> 8;"),
+    (["train", "--data", "{root}/data", "--resume", "{root}/adir.toml"], 2, "nothing to resume (it holds no run of nlos train)"),
+    (["train", "--data", "{root}/data", "--resume", "{root}/nothing"], 2, "--resume: {root}/nothing: no such directory"),
+    (TRAIN + ["--out", "{root}/new", "--init", "{root}/nothing"], 2, "--init: {root}/nothing: no such file"),
+    (TRAIN + ["--out", "{root}/new", "--init", "{root}/adir.toml"], 2, "adir.toml: no best.pt in it: not a run of nlos train"),
+    (TRAIN + ["--out", "{root}/new", "--init", "{root}/run", "--freeze", "wheels"], 2, "--freeze: invalid choice: 'wheels'"),
+    (TRAIN + ["--out", "{root}/new", "--freeze", "heads"], 2, "field 'freeze': applies to loaded layers"),
+    (TRAIN + ["--out", "{root}/new", "--init", "{root}/run", "--init-lr-scale", "0"], 2,
+     "--init-lr-scale: expected a finite number in (0.0, 100.0]"),
+    (TRAIN + ["--out", "{root}/new", "--init", "{root}/run", "--init-lr-scale", "nan"], 2, "got nan"),
+    (TRAIN + ["--out", "{root}/new", "--init", "{root}/run_garbage/best.pt"], 2, "cannot be read as a checkpoint"),
+    (TRAIN + ["--out", "{root}/new", "--init", "{root}/pointnet2.pt"], 2, "a pointnet2 checkpoint cannot initialise a fusion model"),
+    (TRAIN + ["--out", "{root}/new", "--init", "{root}/wide.pt"], 2,
+     "another architecture, cannot initialise this model: 97 of the 161 layers it shares"),
     (["train", "--data", "{root}/data", "--out", "{root}/new", "--config", "{root}/bad_train.toml"], 2, "field 'model.query'"),
     (["train", "--data", "{root}/nothing", "--out", "{root}/new", "--quick"], 2, "nothing/manifest.json: file not found"),
     (["train", "--data", "{root}/incomplete", "--out", "{root}/new", "--quick"], 2, "the generation is incomplete"),
@@ -135,6 +163,7 @@ CASES = [
 @pytest.mark.parametrize(("argv", "status", "fragment"), CASES, ids=[" ".join(c[0][:3]) + f" #{i}" for i, c in enumerate(CASES)])
 def test_bad_input_is_one_line_and_changes_nothing(world, argv, status, fragment, capsys):
     argv = [a.format(root=world) for a in argv]
+    fragment = fragment.format(root=world)
     before = _hashes(world)
     assert main(argv) == status
     err = capsys.readouterr().err.strip()
