@@ -13,8 +13,11 @@ import torch
 from nlos.checkpoint import LAST, RunError, load_checkpoint
 from nlos.finetune import InitConfig, initialise, param_groups, read_source
 from nlos.model import build_model
-from nlos.train import TrainConfig, train
+from nlos.train import TrainConfig, load_train_config, train
+from sim.generate import load_generation_config
 from sim.schema import ConfigError, from_dict, merge
+
+from conftest import ROOT
 
 RADAR_ONLY = {"model": {"use_camera": False, "query": "radar", "key": "radar", "value": "radar"}}
 
@@ -136,3 +139,13 @@ def test_a_radar_only_source_initialises_a_fusion_model_but_its_camera_branch(so
     match = initialise(model, read_source(radar_only / "best.pt"), cfg.architecture, log=logs.append)
     assert set(match.fresh) == {n for n in model.state_dict() if n.startswith("camera.")}
     assert any(line.startswith("initialised fresh: camera.* (") for line in logs)
+
+
+def test_the_documented_pretraining_examples_fit_together():
+    examples = ROOT / "docs" / "examples"
+    gen = load_generation_config(examples / "radarscenes_like_generation.toml")
+    cfg = load_train_config(examples / "radar_only_train.toml", quick=True)
+    radar = gen.simulation.radar
+    assert radar.mount == (3.7, 0.7, 0.5, 25.0) and radar.range_resolution == 0.15 and not gen.camera_enabled
+    assert cfg.data.bev.covers(radar.max_range, radar.fov_deg) and not cfg.uses_camera
+    build_model(cfg)  # the grid divides into the model's 1/4 resolution
