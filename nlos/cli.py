@@ -13,6 +13,7 @@ import dataclasses
 import json
 import math
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -97,6 +98,18 @@ def _directory(text: str) -> Path:
     if not path.is_dir():
         raise argparse.ArgumentTypeError(f"{text}: no such directory")
     return path
+
+
+#: What ``--ray ADDRESS`` takes: a cluster's ``HOST:PORT`` (the head's GCS, or ``ray://`` for Ray
+#: Client), ``auto`` (the cluster this machine belongs to) or ``local`` (a new local instance).
+_RAY_ADDRESS = re.compile(r"auto|local|(ray://)?[A-Za-z0-9.\-]+:(?P<port>\d{1,5})")
+
+
+def _ray_address(text: str) -> str:
+    match = _RAY_ADDRESS.fullmatch(text)
+    if not match or not 0 < int(match["port"] or 1) < 65536:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, ray://HOST:PORT, auto or local, got {text!r}")
+    return text
 
 
 def _new_or_directory(text: str) -> Path:
@@ -225,7 +238,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
 def _cmd_generate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from sim.generate import generate, load_generation_config
+    from sim.generate import RayCluster, generate, load_generation_config
     from sim.scenario import split_plan
     from sim.families import builtin_family, load_family
     from sim.scene import BUILTIN_SCENES, load_scenes
@@ -246,7 +259,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
                                                                                   [f"built-in {n}" for n in BUILTIN_SCENES]),
               "families": list(args.family or [])}
     summary = generate(args.out, scenes, plan, config, args.seed, workers=args.workers, header=header, force=args.force,
-                       progress=lambda it, total: tqdm(it, total=total, desc="scenarios", unit="scenario"))
+                       progress=lambda it, total: tqdm(it, total=total, desc="scenarios", unit="scenario"),
+                       ray=None if args.ray is None else RayCluster(None if args.ray == "local" else args.ray))
     print(f"{args.out}: {summary.scenarios} scenarios ({summary.generated} generated, {summary.skipped} already complete), "
           f"{summary.frames} frames, {summary.points} points ({summary.points / max(summary.frames, 1):.0f} per frame), "
           f"{summary.seconds:.1f} s, {summary.frames_per_s:.1f} frames/s")
@@ -499,7 +513,12 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--split", choices=["paper"], default="paper", help="the paper's split (124 scenarios)")
     group.add_argument("--scenarios", type=_integer(1), help="this many scenarios in the paper's proportions")
     _seed_argument(p, "seed of every random draw (default 0)")
-    p.add_argument("--workers", type=_integer(1, 256), default=1, help="worker processes")
+    p.add_argument("--workers", type=_integer(1, 256), default=1,
+                   help="worker processes (with --ray and no ADDRESS: the CPUs of the local Ray instance)")
+    p.add_argument("--ray", nargs="?", const="local", type=_ray_address, metavar="ADDRESS",
+                   help="run the scenarios as Ray tasks: on a local instance with --workers CPUs (no ADDRESS), or on "
+                        "the cluster at ADDRESS (HOST:6379; every node must see --out at the same path); needs "
+                        "pip install 'nlos-radar[ray]'")
     p.add_argument("--config", type=_file, help="generation configuration (TOML: [simulation], [sampler], [camera], [lidar], ...)")
     p.add_argument("--force", action="store_true",
                    help="replace the dataset files of an OUT made with another seed, configuration or plan (other files stay)")
@@ -590,9 +609,10 @@ _KNOWN = (ConfigError, DatasetError, RunError, FileNotFoundError, PermissionErro
 
 
 def _known() -> tuple[type, ...]:
+    from sim.generate import ClusterError
     from sim.scenario import ScenarioError
 
-    return (*_KNOWN, ScenarioError)
+    return (*_KNOWN, ClusterError, ScenarioError)
 
 
 def _one_line(exc: BaseException) -> str:

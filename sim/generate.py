@@ -1,9 +1,10 @@
 """Dataset generation: sample scenarios, simulate radar, camera and lidar, write scenario files.
 
 Scenario ``i`` of seed ``s`` draws every random number from generators seeded by ``(s, i, ...)``,
-so its file is the same whatever else is generated and however many worker processes share
-the work. A dataset directory is owned by its manifest (seed, configuration hash, plan): a
-re-run resumes, a longer plan grows the dataset, anything else is refused unless forced.
+so its file is the same whatever else is generated and however many worker processes (or Ray
+tasks, on one machine or a cluster) share the work. A dataset directory is owned by its manifest
+(seed, configuration hash, plan): a re-run resumes, a longer plan grows the dataset, anything else
+is refused unless forced.
 """
 
 from __future__ import annotations
@@ -11,14 +12,15 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import logging
 import math
 import multiprocessing
 import os
+import queue
 import re
 import signal
 import socket
 import time
-from collections import deque
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,7 +43,7 @@ from .schema import Schema, from_dict, load_toml, spec, to_dict
 from .simulator import SimulationConfig, Simulator
 
 __all__ = ["GenerationConfig", "load_generation_config", "config_hash", "simulate_scenario", "generate", "check_dataset",
-           "dataset_lock", "GenerationInterrupted", "Summary", "LOCK"]
+           "dataset_lock", "GenerationInterrupted", "Summary", "LOCK", "RayCluster", "ClusterError"]
 
 #: Depth is stored as millimetres in uint16 (0: no hit); farther hits saturate.
 DEPTH_SCALE = 1000.0
@@ -384,29 +386,141 @@ def _run_job(job: _Job) -> dict:
     return _entry(meta, name)
 
 
+class ClusterError(RuntimeError):
+    """Generation on Ray cannot run: Ray is not installed, the cluster cannot be reached, or a
+    node cannot do the work (it does not see the output directory)."""
+
+
+@dataclass(frozen=True)
+class RayCluster:
+    """Run the scenarios as Ray tasks (one CPU each; the optional extra ``nlos-radar[ray]``).
+
+    ``address``: a running cluster's (``"HOST:6379"``, ``"auto"``, ``"ray://HOST:10001"``), or
+    None for the Ray this process is connected to, else a local instance with ``workers`` CPUs
+    started for the run. Each task writes its file into the output directory itself, so every
+    node must see that directory at the same absolute path (shared storage) and run the same
+    code as this process.
+    """
+
+    address: str | None = None
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError as exc:
+        raise ClusterError(f"generation on Ray needs the optional extra ({exc}): pip install 'nlos-radar[ray]'") from None
+    return ray
+
+
+def _run_job_on_node(job: _Job) -> dict:
+    """:func:`_run_job` as a Ray task, on a node that must see the output directory."""
+    if not job.out.is_dir():
+        raise ClusterError(f"{job.out}: no such directory on {socket.gethostname()}: every Ray node must see the output "
+                           "directory at the same path (shared storage)")
+    return _run_job(job)
+
+
 def _quiet_worker() -> None:
     # Ctrl-C reaches the whole process group: the parent alone handles it, and stops the workers
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _in_parallel(jobs: Iterator[_Job], workers: int) -> Iterator[dict]:
-    """Run jobs in ``workers`` processes, at most two per worker in flight (a lazy plan of any
-    size never queues up in memory); entries in submission order."""
-    pool = multiprocessing.get_context("fork").Pool(workers, initializer=_quiet_worker)
-    pending: deque = deque()
+class _Processes:
+    """``workers`` forked processes on this machine."""
+
+    def __init__(self, workers: int):
+        self.slots = workers
+        self._pool = multiprocessing.get_context("fork").Pool(workers, initializer=_quiet_worker)
+        # entries, or the exceptions of failed jobs, as the pool's result thread hands them over
+        self._done: queue.SimpleQueue = queue.SimpleQueue()
+
+    def submit(self, job: _Job) -> None:
+        self._pool.apply_async(_run_job, (job,), callback=self._done.put, error_callback=self._done.put)
+
+    def next_done(self) -> dict:
+        result = self._done.get()
+        if isinstance(result, BaseException):
+            raise result
+        return result
+
+    def close(self, failed: bool) -> None:
+        if failed:
+            self._pool.terminate()
+        else:
+            self._pool.close()
+        self._pool.join()
+
+
+class _RayTasks:
+    """Ray tasks on a cluster, on the Ray this process is connected to, or on a local instance."""
+
+    def __init__(self, cluster: RayCluster, workers: int):
+        self._ray = ray = _import_ray()
+        self._owned = cluster.address is not None or not ray.is_initialized()
+        if self._owned:
+            try:
+                if cluster.address is None:
+                    # "local": a new instance even where `ray start` runs one on this machine
+                    ray.init(address="local", num_cpus=workers, include_dashboard=False, logging_level=logging.WARNING)
+                else:
+                    ray.init(address=cluster.address, logging_level=logging.WARNING)
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                raise ClusterError(f"cannot start or reach Ray at {cluster.address or 'a local instance'}: {exc}") from None
+        self.slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        self._task = ray.remote(num_cpus=1)(_run_job_on_node)
+        self._running: list = []
+
+    def submit(self, job: _Job) -> None:
+        self._running.append(self._task.remote(job))
+
+    def next_done(self) -> dict:
+        (ready,), self._running = self._ray.wait(self._running, num_returns=1)
+        try:
+            return self._ray.get(ready)
+        except self._ray.exceptions.RayTaskError as exc:
+            raise exc.cause from None  # the job's own error, as a local run raises it
+        except self._ray.exceptions.RayError as exc:
+            raise ClusterError(f"Ray: {exc}") from None
+
+    def close(self, failed: bool) -> None:
+        if failed and self._running:
+            for ref in self._running:
+                self._ray.cancel(ref, force=True)
+            # no task writes into the directory once its lock is released
+            self._ray.wait(self._running, num_returns=len(self._running), timeout=60)
+        if self._owned:
+            self._ray.shutdown()
+
+
+def _windowed(jobs: Iterator[_Job], backend: _Processes | _RayTasks) -> Iterator[dict]:
+    """Run jobs on a backend, at most two per slot in flight (a lazy plan of any size never
+    queues up in memory); entries as the jobs finish."""
+    running = 0
+    for job in jobs:
+        backend.submit(job)
+        running += 1
+        if running == 2 * backend.slots:
+            running -= 1
+            yield backend.next_done()
+    for _ in range(running):
+        yield backend.next_done()
+
+
+@contextmanager
+def _executor(workers: int, ray: RayCluster | None) -> Iterator[Callable[[Iterator[_Job]], Iterator[dict]]]:
+    """What runs the jobs: this process (one worker), ``workers`` processes or Ray tasks; they are
+    stopped at once when the generation fails or is interrupted."""
+    if ray is None and workers == 1:
+        yield lambda jobs: map(_run_job, jobs)
+        return
+    backend = _RayTasks(ray, workers) if ray is not None else _Processes(workers)
     try:
-        for job in jobs:
-            pending.append(pool.apply_async(_run_job, (job,)))
-            while len(pending) >= 2 * workers:
-                yield pending.popleft().get()
-        while pending:
-            yield pending.popleft().get()
+        yield lambda jobs: _windowed(jobs, backend)
     except BaseException:
-        pool.terminate()
+        backend.close(failed=True)
         raise
-    finally:
-        pool.close()
-        pool.join()
+    backend.close(failed=False)
 
 
 class _Manifest:
@@ -455,6 +569,7 @@ def generate(
     progress: Callable | None = None,
     header: dict | None = None,
     force: bool = False,
+    ray: RayCluster | None = None,
 ) -> Summary:
     """Generate (or complete, or grow) a dataset directory that this plan owns.
 
@@ -463,12 +578,18 @@ def generate(
     dataset files (others are left alone). A plan longer than the directory's adds scenarios;
     complete files of the same plan entries are kept. A lock file keeps other generations out.
     Ctrl-C stops the workers, leaves only complete files and raises :class:`GenerationInterrupted`.
+    The files are the same whatever runs the scenarios: this process, worker processes or Ray.
 
     Args:
         scenes: layouts by name (``"B1"``, ``"B2"``). plan: which scenarios to make.
+        workers: worker processes; with ``ray``, the CPUs of a local instance started for the run.
         progress: wraps the iterator over the plan's scenarios (e.g. ``tqdm``), given ``total=``.
         header: extra manifest fields (no timings or worker counts, to keep it reproducible).
+        ray: run the scenarios as Ray tasks (:class:`RayCluster`); :class:`ClusterError` when Ray
+            is not installed or cannot be reached.
     """
+    if ray is not None:
+        _import_ray()  # before the directory is touched
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise DatasetError(f"{out}: not a directory")
@@ -501,14 +622,15 @@ def generate(
                     manifest.entries[p.index] = _entry(meta, _scenario_name(p.index))
                     skipped[0] += 1
                 else:
-                    yield _Job(p, scenes, config, seed, out)
+                    # absolute: a Ray worker's working directory need not be this one
+                    yield _Job(p, scenes, config, seed, out.absolute())
 
-        results = _in_parallel(todo(), workers) if workers > 1 else map(_run_job, todo())
         wrap = progress or (lambda it, total: it)
         try:
-            for entry in wrap(results, total=len(plan)):
-                done.append(entry)
-                manifest.add(entry)
+            with _executor(workers, ray) as run:
+                for entry in wrap(run(todo()), total=len(plan)):
+                    done.append(entry)
+                    manifest.add(entry)
         except KeyboardInterrupt:
             manifest.write(complete=False)
             raise GenerationInterrupted(out, len(manifest.entries), len(plan)) from None

@@ -6,6 +6,8 @@ import contextlib
 import io
 import json
 import math
+import subprocess
+import sys
 
 import pytest
 
@@ -52,6 +54,20 @@ def test_generate_again_resumes(dataset, capsys, tmp_path):
     assert "(0 generated, 4 already complete)" in capsys.readouterr().out
     # the same configuration from another file: nothing changes, the manifest included
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_generate_on_a_local_ray_instance_writes_the_same_files(dataset, tmp_path):
+    """``--ray`` without an address starts a local instance of ``--workers`` CPUs (in a process of
+    its own, as a user runs it), shows progress and the summary, and writes the very same bytes."""
+    out, _ = dataset
+    ray_out = tmp_path / "ray"
+    proc = subprocess.run([sys.executable, "-m", "nlos", "generate", "--out", str(ray_out), "--scenarios", "4", "--seed", "1",
+                           "--config", str(out.parent / "tiny.toml"), "--scenes", str(SCENES / "b1.toml"),
+                           str(SCENES / "b2.toml"), "--ray", "--workers", "2"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "4 scenarios (4 generated, 0 already complete)" in proc.stdout
+    assert "scenarios: 100%" in proc.stderr and "Traceback" not in proc.stderr
+    assert {p.name: p.read_bytes() for p in ray_out.iterdir()} == {p.name: p.read_bytes() for p in out.iterdir()}
 
 
 def test_stats_json(dataset, capsys):

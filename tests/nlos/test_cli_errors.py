@@ -73,6 +73,9 @@ CASES = [
     (GEN + ["--out", "{root}/new", "--seed", "-1"], 2, "--seed: expected an integer in [0,"),
     (GEN + ["--out", "{root}/new", "--workers", "0"], 2, "--workers: expected an integer in [1, 256], got 0"),
     (GEN + ["--out", "{root}/new", "--workers", "-3"], 2, "--workers"),
+    (GEN + ["--out", "{root}/new", "--ray", "head node"], 2, "--ray: expected HOST:PORT, ray://HOST:PORT, auto or local"),
+    (GEN + ["--out", "{root}/new", "--ray", "head:70000"], 2, "got 'head:70000'"),
+    (GEN + ["--out", "{root}/new", "--ray", "http://head:8265"], 2, "--ray: expected HOST:PORT"),
     (GEN + ["--out", "{root}/data", "--scenarios", "4", "--seed", "7"], 2, "refusing to write into it"),
     (GEN + ["--out", "{root}/data", "--scenarios", "2", "--seed", "3"], 2, "refusing to write into it"),
     (["generate", "--out", "{root}/data", "--scenarios", "4", "--seed", "3"], 2, "config_hash"),
@@ -144,6 +147,15 @@ def test_bad_input_is_one_line_and_changes_nothing(world, argv, status, fragment
     assert _hashes(world) == before
 
 
+def test_ray_without_the_extra_says_how_to_install_it(world, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "ray", None)  # what a missing package looks like to `import ray`
+    before = _hashes(world)
+    assert main(GEN[:1] + ["--config", str(world / "tiny_gen.toml"), "--out", str(world / "new"), "--ray"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "pip install 'nlos-radar[ray]'" in err, err
+    assert _hashes(world) == before
+
+
 def test_train_into_a_run_with_force_replaces_it(world, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(world / "run", run)
@@ -199,6 +211,33 @@ def test_ctrl_c_in_a_two_worker_generation_leaves_complete_files_and_resumes_byt
     fresh = tmp_path / "fresh"
     assert _cli(*args, "--out", str(fresh)).wait(timeout=600) == 0
     assert _hashes(out) == _hashes(fresh)
+
+
+@pytest.mark.slow
+def test_ctrl_c_in_a_ray_generation_leaves_complete_files_and_resumes_byte_identically(world, tmp_path):
+    """As a terminal's Ctrl-C: SIGINT to the whole process group; the Ray tasks still running
+    are cancelled before the command exits, and a local run completes the rest."""
+    from sim.dataset import read_manifest, read_scenario
+
+    cfg = tmp_path / "gen.toml"
+    cfg.write_text("[sampler]\nduration = 1.0\n\n[camera]\nwidth = 32\nheight = 16\n")
+    args = ["generate", "--scenarios", "6", "--config", str(cfg)]
+    out = tmp_path / "interrupted"
+    proc = _cli(*args, "--out", str(out), "--ray", "--workers", "2", start_new_session=True)
+    _wait_for(lambda: any(out.glob("scenario_*.npz")), 300)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "run the same command again to resume" in err
+    names = sorted(p.name for p in out.iterdir())
+    assert names[0] == "manifest.json" and all(n.startswith("scenario_") and n.endswith(".npz") for n in names[1:])
+    for name in names[1:]:
+        with read_scenario(out / name):
+            pass
+    assert read_manifest(out, require_complete=False)["complete"] is False and len(names) - 1 < 6
+    assert main([*args, "--out", str(out)]) == 0
+    assert main([*args, "--out", str(tmp_path / "fresh")]) == 0
+    assert _hashes(out) == _hashes(tmp_path / "fresh")
 
 
 @pytest.mark.slow

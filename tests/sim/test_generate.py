@@ -1,18 +1,20 @@
-"""Dataset generation: determinism across workers and subsets, resuming, and the file contents."""
+"""Dataset generation: determinism across workers, Ray and subsets, resuming, and the file contents."""
 
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import shutil
 import struct
+import sys
 
 import numpy as np
 import pytest
 
 from sim.camera import CameraConfig
 from sim.dataset import DatasetError, read_manifest, read_scenario
-from sim.generate import GenerationConfig, generate
+from sim.generate import ClusterError, GenerationConfig, GenerationInterrupted, RayCluster, generate
 from sim.lidar import LidarConfig
 from sim.scenario import PlannedScenario, SamplerConfig, split_plan
 
@@ -52,6 +54,62 @@ def test_same_files_with_two_workers(tmp_path, scenes, full):
     _, _, files = full
     generate(tmp_path, scenes, split_plan(3), TINY, seed=5, workers=2)
     assert _bytes(tmp_path) == files
+
+
+@pytest.fixture(scope="module")
+def on_ray():
+    """A local Ray instance of two CPUs (the test extra installs Ray), which generations with
+    ``RayCluster()`` use as it is."""
+    import ray
+
+    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
+    yield RayCluster()
+    ray.shutdown()
+
+
+def test_ray_writes_the_files_of_a_local_run(tmp_path, scenes, full, on_ray):
+    _, _, files = full
+    summary = generate(tmp_path, scenes, split_plan(3), TINY, seed=5, ray=on_ray)
+    assert (summary.generated, summary.skipped, summary.frames) == (3, 0, 12)
+    assert _bytes(tmp_path) == files
+
+
+def _interrupt_after_one(entries, total):
+    for entry in entries:
+        yield entry
+        raise KeyboardInterrupt
+
+
+def test_ray_completes_an_interrupted_local_run_into_the_full_one(tmp_path, scenes, full, on_ray):
+    _, _, files = full
+    with pytest.raises(GenerationInterrupted, match="1 of 3 scenarios complete"):
+        generate(tmp_path, scenes, split_plan(3), TINY, seed=5, progress=_interrupt_after_one)
+    assert read_manifest(tmp_path, require_complete=False)["complete"] is False
+    summary = generate(tmp_path, scenes, split_plan(3), TINY, seed=5, ray=on_ray)
+    assert (summary.generated, summary.skipped) == (2, 1)
+    assert _bytes(tmp_path) == files
+
+
+@pytest.mark.parametrize(("backend", "error"), [("processes", FileNotFoundError), ("ray", ClusterError)])
+def test_a_failed_job_raises_its_own_error(tmp_path, scenes, on_ray, backend, error):
+    """A worker's error reaches the caller as itself (not wrapped by the pool or by Ray); a Ray
+    node that does not see the output directory says so."""
+    from sim.generate import _Job, _Processes, _RayTasks
+
+    runner = _Processes(2) if backend == "processes" else _RayTasks(on_ray, 2)
+    try:
+        runner.submit(_Job(split_plan(1)[0], scenes, TINY, 5, tmp_path / "not_there"))
+        with pytest.raises(error, match="not_there"):
+            runner.next_done()
+    finally:
+        runner.close(failed=True)
+
+
+def test_ray_without_the_extra_is_one_clear_error_before_anything_is_written(tmp_path, scenes, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # what a missing package looks like to `import ray`
+    with pytest.raises(ClusterError, match=r"pip install 'nlos-radar\[ray\]'"):
+        generate(tmp_path / "new", scenes, split_plan(1), TINY, seed=5, ray=RayCluster())
+    assert not (tmp_path / "new").exists()
 
 
 def test_a_scenario_does_not_depend_on_what_else_is_generated(tmp_path, scenes, full):
