@@ -413,6 +413,18 @@ def _import_ray():
     return ray
 
 
+def _probe(address: str) -> None:
+    """Fail in seconds where ``HOST:PORT`` takes no connection (``ray.init`` retries for minutes)."""
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not (sep and port.isdigit()):
+        return  # "auto" and the like: Ray finds the address itself
+    try:
+        socket.create_connection((host, int(port)), timeout=10).close()
+    except OSError as exc:
+        raise ClusterError(f"cannot reach the Ray cluster at {address}: {exc.strerror or exc}; is `ray start --head` "
+                           "running there?") from None
+
+
 def _run_job_on_node(job: _Job) -> dict:
     """:func:`_run_job` as a Ray task, on a node that must see the output directory."""
     if not job.out.is_dir():
@@ -588,8 +600,10 @@ def generate(
         ray: run the scenarios as Ray tasks (:class:`RayCluster`); :class:`ClusterError` when Ray
             is not installed or cannot be reached.
     """
-    if ray is not None:
-        _import_ray()  # before the directory is touched
+    if ray is not None:  # what can fail in seconds fails before the directory is touched
+        _import_ray()
+        if ray.address is not None:
+            _probe(ray.address)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise DatasetError(f"{out}: not a directory")
@@ -612,7 +626,6 @@ def generate(
                 p.unlink()
         manifest = _Manifest(out, {**identity, "total": len(plan), "project_version": __version__, "config": to_dict(config),
                                    "scenes": {k: to_dict(v) for k, v in sorted(scenes.items())}, **(header or {})}, {})
-        manifest.write(complete=False)
         skipped, done = [0], []
 
         def todo() -> Iterator[_Job]:
@@ -627,7 +640,9 @@ def generate(
 
         wrap = progress or (lambda it, total: it)
         try:
+            # Ray started (or reached) before the manifest claims a new directory
             with _executor(workers, ray) as run:
+                manifest.write(complete=False)
                 for entry in wrap(run(todo()), total=len(plan)):
                     done.append(entry)
                     manifest.add(entry)

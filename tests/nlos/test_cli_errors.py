@@ -76,6 +76,7 @@ CASES = [
     (GEN + ["--out", "{root}/new", "--ray", "head node"], 2, "--ray: expected HOST:PORT, ray://HOST:PORT, auto or local"),
     (GEN + ["--out", "{root}/new", "--ray", "head:70000"], 2, "got 'head:70000'"),
     (GEN + ["--out", "{root}/new", "--ray", "http://head:8265"], 2, "--ray: expected HOST:PORT"),
+    (GEN + ["--out", "{root}/new", "--ray", "127.0.0.1:1"], 2, "cannot reach the Ray cluster at 127.0.0.1:1: Connection refused"),
     (GEN + ["--out", "{root}/data", "--scenarios", "4", "--seed", "7"], 2, "refusing to write into it"),
     (GEN + ["--out", "{root}/data", "--scenarios", "2", "--seed", "3"], 2, "refusing to write into it"),
     (["generate", "--out", "{root}/data", "--scenarios", "4", "--seed", "3"], 2, "config_hash"),
