@@ -75,12 +75,12 @@ def _check(s, speed_kmh: float | None) -> None:
     for i, (kind, p) in enumerate(zip(s.kinds, s.pedestrians)):
         track = Pedestrian(p).trajectory.state(times)[0]
         assert not _inside(track, tri, RADIUS - 0.02).any(), f"pedestrian {i} inside a solid"
-        # away from the car: the pedestrian's centre outside the footprint grown by its radius
+        # away from the car: the pedestrian's centre at least its radius from the footprint rectangle
         local_x = (track[:, 0] - pose[:, 0]) * np.cos(pose[:, 2]) + (track[:, 1] - pose[:, 1]) * np.sin(pose[:, 2])
         local_y = -(track[:, 0] - pose[:, 0]) * np.sin(pose[:, 2]) + (track[:, 1] - pose[:, 1]) * np.cos(pose[:, 2])
-        inside = ((local_x > mx - s.ego.length - RADIUS + 0.02) & (local_x < mx + RADIUS - 0.02)
-                  & (np.abs(local_y) < s.ego.width / 2 + RADIUS - 0.02))
-        assert not inside.any(), f"pedestrian {i} overlaps the ego"
+        dx = np.maximum(0.0, np.maximum(local_x - mx, mx - s.ego.length - local_x))
+        dy = np.maximum(0.0, np.abs(local_y) - s.ego.width / 2)
+        assert not (np.hypot(dx, dy) < RADIUS - 0.02).any(), f"pedestrian {i} overlaps the ego"
         if kind.startswith("nlos") and p.start_time == 0.0:
             assert _crosses(radar[0], np.asarray(p.waypoints[0]), scene.reflectors.segments), "hidden pedestrian in sight"
     tracks = [Pedestrian(p).trajectory.state(times)[0] for p in s.pedestrians]
