@@ -1,11 +1,12 @@
-"""Scores of point classification and surface maps (paper Table 2, supp. Tables 4 and 6)."""
+"""Scores of point classification and surface maps (paper Table 2, supp. Tables 4 and 6), of
+localization (Table 5, early detection) and of tracks (identity metrics, recall lift)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["confusion", "point_metrics", "surface_metrics", "match", "ratio_interval", "macro_f1_interval", "LocalizationScore",
-           "reflector_errors", "EarlyDetection"]
+__all__ = ["confusion", "point_metrics", "surface_metrics", "match", "gated_assignment", "ratio_interval", "macro_f1_interval",
+           "LocalizationScore", "reflector_errors", "EarlyDetection", "TrackScore", "recall_lift"]
 
 #: Bootstrap resamples of the confidence intervals, and their seed (intervals are reproducible).
 BOOTSTRAP_RESAMPLES = 2000
@@ -65,17 +66,27 @@ def match(estimates: np.ndarray, truth: np.ndarray, gate: float) -> tuple[np.nda
     Returns:
         matched estimate indices, matched ground-truth indices, their distances (m).
     """
-    from scipy.optimize import linear_sum_assignment
-
     if len(estimates) == 0 or len(truth) == 0:
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty, np.zeros(0)
     d = np.linalg.norm(estimates[:, None] - truth[None], axis=2)
+    ei, gi = gated_assignment(d, gate)
+    return ei, gi, d[ei, gi]
+
+
+def gated_assignment(cost: np.ndarray, gate: float) -> tuple[np.ndarray, np.ndarray]:
+    """One-to-one assignment (Hungarian) of rows to columns of a non-negative ``cost`` (r, c):
+    as many pairs with ``cost <= gate`` as possible, then the least summed cost; returns the rows
+    and columns (k,) of the chosen pairs (none beyond the gate)."""
+    from scipy.optimize import linear_sum_assignment
+
+    if cost.size == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
     # pairs beyond the gate may not be chosen: they cost more than any allowed assignment
-    cost = np.where(d <= gate, d, gate * (len(estimates) + len(truth)) + 1.0)
-    ei, gi = linear_sum_assignment(cost)
-    ok = d[ei, gi] <= gate
-    return ei[ok], gi[ok], d[ei[ok], gi[ok]]
+    ri, ci = linear_sum_assignment(np.where(cost <= gate, cost, gate * sum(cost.shape) + 1.0))
+    ok = cost[ri, ci] <= gate
+    return ri[ok], ci[ok]
 
 
 def ratio_interval(numerator: np.ndarray, denominator: np.ndarray, level: float = 0.95,
@@ -256,3 +267,95 @@ class EarlyDetection:
             "stepping_out": sum(self.emerging.values()),
             "ci95": {"early_detection_s": ratio_interval(gaps, np.ones(len(gaps)))},
         }
+
+
+class TrackScore:
+    """Identity metrics of tracks against ground truth, CLEAR-MOT style (Bernardin & Stiefelhagen
+    2008, with py-motmetrics' rules), accumulated over frames in time order.
+
+    Each frame gives the reported tracks (keys and positions) and every ground-truth pedestrian
+    (keys, positions, whether *evaluable*: observed by the radar, as in :class:`LocalizationScore`).
+    Matching is one-to-one within ``gate`` (m): a pedestrian keeps the track it was last matched to
+    while that track is reported and within the gate (continuity: a closer newcomer does not take
+    it over); the others are matched by the Hungarian method. Every pedestrian takes part in the
+    matching (a track on a pedestrian the radar cannot see this frame is no false track), but
+    misses are counted only where it is evaluable. Definitions, per pedestrian:
+
+    - *ID switch*: a match to a track other than the one it was last matched to.
+    - *fragmentation*: a match after one or more evaluable frames without a match that followed
+      an earlier match (each interruption of its tracked stretch counts once, when it ends;
+      unevaluable frames neither interrupt nor resume it).
+    - *matches* / *misses*: evaluable pedestrian-frames with / without a match.
+
+    Keys are hashable and unique across everything added (e.g. ``(sequence, id)``).
+    """
+
+    def __init__(self, gate: float):
+        self.gate = gate
+        self.id_switches = 0
+        self.fragmentations = 0
+        self.matches = 0
+        self.misses = 0
+        self._last: dict = {}
+        self._interrupted: set = set()
+        self._pedestrians: set = set()
+        self._tracks: set = set()
+
+    def add(self, track_keys: list, positions: np.ndarray, truth: np.ndarray, evaluable: np.ndarray, ped_keys: list) -> None:
+        """One frame: tracks (t,) keys at ``positions`` (t, 2); pedestrians (g,) at ``truth`` (g, 2), same frame (m)."""
+        positions, truth = np.asarray(positions, float).reshape(-1, 2), np.asarray(truth, float).reshape(-1, 2)
+        row = {k: i for i, k in enumerate(track_keys)}
+        d = np.linalg.norm(positions[:, None] - truth[None], axis=2)
+        matched: dict[int, int] = {}
+        for g, key in enumerate(ped_keys):
+            t = row.get(self._last.get(key))
+            if t is not None and d[t, g] <= self.gate:
+                matched[g] = t
+        free_t = np.setdiff1d(np.arange(len(positions)), list(matched.values()))
+        free_g = np.setdiff1d(np.arange(len(truth)), list(matched))
+        ti, gi, _ = match(positions[free_t], truth[free_g], self.gate)
+        matched |= dict(zip(free_g[gi].tolist(), free_t[ti].tolist()))
+        for g, key in enumerate(ped_keys):
+            if evaluable[g]:
+                self._pedestrians.add(key)
+            if g in matched:
+                track = track_keys[matched[g]]
+                self._tracks.add(track)
+                self.id_switches += key in self._last and self._last[key] != track
+                self.fragmentations += key in self._interrupted
+                self._interrupted.discard(key)
+                self._last[key] = track
+                self.matches += bool(evaluable[g])
+            elif evaluable[g]:
+                self.misses += 1
+                if key in self._last:
+                    self._interrupted.add(key)
+
+    def result(self) -> dict:
+        return {"id_switches": self.id_switches, "fragmentations": self.fragmentations, "matches": self.matches,
+                "misses": self.misses, "pedestrians": len(self._pedestrians), "tracks_matched": len(self._tracks)}
+
+
+def recall_lift(frame: dict, tracked: dict, kind: str = "nlos") -> dict:
+    """How much tracking lifts recall over the raw per-frame estimates, and at what error.
+
+    Args:
+        frame, tracked: :meth:`LocalizationScore.result` of the raw estimates and of the tracks on
+            the same frames (same gate, same evaluable pedestrians). kind: ``"nlos"`` or ``"los"``.
+    Returns:
+        recalls and errors (m) of both, the recall lift, the error change, false positives per frame
+        of both, and ``error_unchanged``: whether the tracked error is at most the upper end of the
+        frame-level error's 95 % interval (the frame-level error itself where it has none).
+    """
+    err_f, err_t = frame[f"{kind}_error_m"], tracked[f"{kind}_error_m"]
+    return {
+        f"{kind}_recall_frame": frame[f"{kind}_recall"],
+        f"{kind}_recall_tracked": tracked[f"{kind}_recall"],
+        f"{kind}_recall_lift": tracked[f"{kind}_recall"] - frame[f"{kind}_recall"],
+        f"{kind}_error_frame_m": err_f,
+        f"{kind}_error_tracked_m": err_t,
+        f"{kind}_error_change_m": err_t - err_f,
+        "error_unchanged": bool(err_t <= (hi if np.isfinite(hi := frame["ci95"][f"{kind}_error_m"][1]) else err_f)),
+        "false_positives_per_frame_frame": frame["false_positives_per_frame"],
+        "false_positives_per_frame_tracked": tracked["false_positives_per_frame"],
+    }
