@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 import torch
@@ -24,7 +24,7 @@ from ..tracer import SOURCE_MIRRORED, Estimates, trace, trace_with_walls
 from ..train import TrainConfig
 from .config import BenchConfig
 
-__all__ = ["METHODS", "LAYOUTS", "FigureFrame", "Localization", "localize"]
+__all__ = ["METHODS", "LAYOUTS", "FigureFrame", "Localization", "LocalizedFrame", "localized_frames", "localize"]
 
 #: Localizers scored on every held-out frame.
 METHODS = ("proposed", "fixed_geometry", "scheiner", "park")
@@ -92,23 +92,38 @@ def _walls_in_radar(seq: Sequence, pose: np.ndarray) -> tuple[np.ndarray, np.nda
     return walls, to_local(seq.reflector_normal, np.zeros(2), pose[3])
 
 
-def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence], bench: BenchConfig,
-             progress: Callable, cluster: str = "pedestrian") -> Localization:
-    """Run every localizer on every frame of ``sequences`` (simulated: true poses and walls known).
+@dataclass
+class LocalizedFrame:
+    """One held-out frame localized by the proposed method, with its ground truth.
 
-    ``cluster``: what the bootstrap intervals of the scores resample, ``"pedestrian"`` or
-    ``"scenario"`` (every pedestrian of a sequence together).
+    ``xy``: (n, 2) the frame's radar points (radar frame, m), ``doppler``: (n,) theirs (m/s);
+    ``pred``: (n,) their predicted classes;
+    ``surface``: (H, W) the predicted map; ``truth``: (P, 2) pedestrians in the radar frame of the
+    true pose (m); ``nlos``, ``observed`` (the radar returned ``min_points`` from it), ``direct``
+    (as many 1st-bounce points): (P,); ``learn_s``, ``trace_s``: the two stages' times (s).
     """
+
+    seq: int
+    k: int
+    xy: np.ndarray
+    doppler: np.ndarray
+    pred: np.ndarray
+    surface: np.ndarray
+    estimates: Estimates
+    truth: np.ndarray
+    nlos: np.ndarray
+    observed: np.ndarray
+    direct: np.ndarray
+    learn_s: float
+    trace_s: float
+
+
+def localized_frames(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence], bench: BenchConfig,
+                     progress: Callable) -> Iterator[LocalizedFrame]:
+    """The model and the physics-guided tracer on every frame of ``sequences``, in sequence and
+    time order (simulated: true poses known)."""
     dataset = FrameDataset(sequences, cfg.data, use_camera=cfg.uses_camera)
-    scores = {m: {e: LocalizationScore(bench.gate) for e in EGO_KINDS} for m in METHODS}
-    reflect = {e: {lay: _Reflectors() for lay in LAYOUTS} for e in EGO_KINDS}
-    early = EarlyDetection()
-    learn_s, trace_s = [], []
-    kept: list[FigureFrame] = []
-    fallback: list[FigureFrame] = []
-    confusions = {s.name: (s.ego, np.zeros((N_CLASSES, N_CLASSES), dtype=np.int64)) for s in sequences}
     model.eval()
-    rays_cache = {}
     for i in progress(range(len(dataset)), total=len(dataset), desc="localization"):
         si, k = dataset.index[i]
         seq = sequences[si]
@@ -116,15 +131,46 @@ def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence]
         t0 = time.perf_counter()
         with torch.no_grad():
             out = model(batch)
-        learn_s.append(time.perf_counter() - t0)
+        learn_s = time.perf_counter() - t0
         sl = seq.frame(k)
         xy, doppler = seq.points[sl, :2].astype(np.float64), seq.points[sl, 2].astype(np.float64)
         pred = out.point_logits.argmax(1).numpy()
         surface = torch.sigmoid(out.surface_logits[0]).numpy()
         t0 = time.perf_counter()
         est = trace(xy, pred, surface, cfg.data.bev, bench.tracer)
-        trace_s.append(time.perf_counter() - t0)
+        trace_s = time.perf_counter() - t0
+        pose = seq.radar_pose[k]
+        truth = to_local(seq.ped_position[k].astype(np.float64), pose[:2], pose[3])
+        inst = seq.radar_instance[sl]
+        lab = seq.labels[sl]
+        # a pedestrian counts where the radar returned at least min_points from it this frame
+        observed = _supported(inst, (lab >= 1) & (lab <= 3), len(truth), bench.min_points)
+        # directly observed: as many 1st-bounce points as any localizer needs for a cluster (a
+        # single limb return past a wall end is not yet an observation a LOS detector could use)
+        direct = _supported(inst, lab == 1, len(truth), bench.min_points)
+        yield LocalizedFrame(si, k, xy, doppler, pred, surface, est, truth, seq.ped_nlos[k], observed, direct, learn_s, trace_s)
 
+
+def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence], bench: BenchConfig,
+             progress: Callable, cluster: str = "pedestrian") -> Localization:
+    """Run every localizer on every frame of ``sequences`` (simulated: true poses and walls known).
+
+    ``cluster``: what the bootstrap intervals of the scores resample, ``"pedestrian"`` or
+    ``"scenario"`` (every pedestrian of a sequence together).
+    """
+    scores = {m: {e: LocalizationScore(bench.gate) for e in EGO_KINDS} for m in METHODS}
+    reflect = {e: {lay: _Reflectors() for lay in LAYOUTS} for e in EGO_KINDS}
+    early = EarlyDetection()
+    learn_s, trace_s = [], []
+    kept: list[FigureFrame] = []
+    fallback: list[FigureFrame] = []
+    confusions = {s.name: (s.ego, np.zeros((N_CLASSES, N_CLASSES), dtype=np.int64)) for s in sequences}
+    rays_cache = {}
+    for lf in localized_frames(model, cfg, sequences, bench, progress):
+        si, k, xy, doppler, pred, est, truth, nlos = lf.seq, lf.k, lf.xy, lf.doppler, lf.pred, lf.estimates, lf.truth, lf.nlos
+        seq = sequences[si]
+        learn_s.append(lf.learn_s)
+        trace_s.append(lf.trace_s)
         pose = seq.radar_pose[k]
         walls, normals = _walls_in_radar(seq, pose)
         odo_poses = radar_poses(seq.odometry, seq.radar_mount)
@@ -139,16 +185,8 @@ def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence]
         if rays_cache[si] is not None:
             results["park"] = park(xy, doppler, v, seq.semantic[k], rays_cache[si], seq.cam_to_radar[:3, 3],
                                    -seq.radar_height, bench.park)
-        truth = to_local(seq.ped_position[k].astype(np.float64), pose[:2], pose[3])
-        nlos = seq.ped_nlos[k]
-        inst = seq.radar_instance[sl]
-        lab = seq.labels[sl]
-        # a pedestrian counts where the radar returned at least min_points from it this frame
-        observed = _supported(inst, (lab >= 1) & (lab <= 3), len(truth), bench.min_points)
-        # directly observed: as many 1st-bounce points as any localizer needs for a cluster (a
-        # single limb return past a wall end is not yet an observation a LOS detector could use)
-        direct = _supported(inst, lab == 1, len(truth), bench.min_points)
-        confusions[seq.name][1][...] += confusion(pred, lab, N_CLASSES)
+        observed, direct = lf.observed, lf.direct
+        confusions[seq.name][1][...] += confusion(pred, seq.labels[seq.frame(k)], N_CLASSES)
         ids = [(seq.name, p) if cluster == "pedestrian" else seq.name for p in range(len(truth))]
         located = set()
         for name, e in results.items():
@@ -169,7 +207,7 @@ def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence]
         interesting = np.any(mir) and np.any(nlos & observed)
         spare = len(est) and sum(sequences[f.seq].ego == seq.ego for f in fallback) < bench.figure_frames
         if interesting or spare:
-            (kept if interesting else fallback).append(FigureFrame(si, k, xy, pred, surface, est, truth, nlos))
+            (kept if interesting else fallback).append(FigureFrame(si, k, xy, pred, lf.surface, est, truth, nlos))
     return Localization(
         scores={m: {e: s.result() for e, s in per.items()} for m, per in scores.items()},
         reflectors={e: {lay: r.result() for lay, r in d.items()} for e, d in reflect.items()},
