@@ -29,7 +29,7 @@ from sim.route import Trajectory
 from sim.schema import FieldError, Schema, spec
 
 from .metrics import gated_assignment
-from .tracer import SOURCE_DIRECT, SOURCE_MIRRORED
+from .tracer import SOURCE_MIRRORED
 
 __all__ = ["TrackerConfig", "TrackFrame", "Tracker", "constant_velocity", "mahalanobis", "kalman_update", "Footprint",
            "time_to_collision", "warning", "NO_UPDATE"]
