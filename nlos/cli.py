@@ -227,16 +227,10 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
     from sim.generate import generate, load_generation_config
     from sim.scenario import split_plan
-    from sim.families import builtin_family, load_family
-    from sim.scene import BUILTIN_SCENES, load_scenes
+    from sim.families import scene_sources
+    from sim.scene import BUILTIN_SCENES
 
-    scenes: dict = {} if args.family and not args.scenes else load_scenes(args.scenes)
-    for name in args.family or ():
-        family = load_family(name) if name.endswith(".toml") else builtin_family(name)
-        key = Path(name).stem if name.endswith(".toml") else name
-        if key in scenes:
-            raise ConfigError(f"{name}: a second scene or family named {key!r}")
-        scenes[key] = family
+    scenes = scene_sources(args.scenes, args.family or ())
     config = load_generation_config(args.config)
     # the held-out scenarios score every layout given (each once, then in the paper's proportions)
     plan = split_plan(args.scenarios, tuple(sorted(scenes)))

@@ -43,6 +43,19 @@ _EXPORTS = {
     "read_scenario": "sim.dataset", "read_manifest": "sim.dataset", "DatasetError": "sim.dataset",
     "realism_report": "sim.stats", "ConfigError": "sim.schema",
     "Label": "sim.labels", "LABEL_NAMES": "sim.labels", "Semantic": "sim.labels",
+    "RadarEnv": "sim.env", "EnvConfig": "sim.env",
 }
 __all__ = ["__version__", *_EXPORTS]
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+
+
+def _register_env() -> None:
+    """Register ``nlos_radar/TJunction-v0`` (:mod:`sim.env`) with gymnasium. The environment's
+    module is named, not imported: only gymnasium's registry is loaded here."""
+    from gymnasium.envs.registration import register, registry
+
+    if "nlos_radar/TJunction-v0" not in registry:  # a reload of the package registers once
+        register(id="nlos_radar/TJunction-v0", entry_point="sim.env:RadarEnv")
+
+
+_register_env()

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +29,8 @@ from .layout import Arm, FarWall, Junction, ParkedCar, WallOverride
 from .scene import BUILTIN_MATERIALS, BUILTIN_SCENES, SceneSpec, builtin_scene
 from .schema import ConfigError, FieldError, Schema, from_dict, load_toml, spec, to_dict
 
-__all__ = ["FAMILIES", "BUILTIN_FAMILIES", "FamilySpec", "load_family", "builtin_family", "sample_member", "scene_hash"]
+__all__ = ["FAMILIES", "BUILTIN_FAMILIES", "FamilySpec", "load_family", "builtin_family", "scene_sources", "sample_member",
+           "scene_hash"]
 
 FAMILIES = ("t_junction", "l_junction", "cross", "y_junction")
 #: Family files shipped with the package (``scenes/<name>.toml``).
@@ -86,6 +88,22 @@ def builtin_family(name: str) -> FamilySpec:
         raise ConfigError(f"unknown family {name!r}; built-in families: {', '.join(BUILTIN_FAMILIES)}"
                          f" (the testbeds {', '.join(BUILTIN_SCENES)} are scene files)")
     return load_family(builtin_scene(f"{name}.toml"))
+
+
+def scene_sources(scenes: Sequence[str | Path] | None = None, families: Sequence[str] = ()) -> dict[str, SceneSpec | FamilySpec]:
+    """What scenarios are drawn from, by name: the scene files (the built-in B1 and B2 when
+    ``scenes`` is None and no family is given) and the ``families`` (built-in names or family
+    files, keyed by their file's stem). Two sources of one name are an error."""
+    from .scene import load_scenes
+
+    sources: dict[str, SceneSpec | FamilySpec] = {} if families and not scenes else dict(load_scenes(scenes))
+    for name in families:
+        family = load_family(name) if name.endswith(".toml") else builtin_family(name)
+        key = Path(name).stem if name.endswith(".toml") else name
+        if key in sources:
+            raise ConfigError(f"{name}: a second scene or family named {key!r}")
+        sources[key] = family
+    return sources
 
 
 def scene_hash(scene: SceneSpec) -> str:

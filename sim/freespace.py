@@ -25,11 +25,12 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 
+from .geometry import cross2
 from .layout import RoadArm
 from .raytrace import is_nlos
 from .scene import Scene
 
-__all__ = ["FreeSpace", "Lane", "ego_footprint", "CLEARANCE", "HEAD_HEIGHT"]
+__all__ = ["FreeSpace", "Lane", "ego_footprint", "touches", "CLEARANCE", "HEAD_HEIGHT"]
 
 #: Objects reaching below this height (m) are solids to a walking pedestrian.
 HEAD_HEIGHT = 2.0
@@ -50,6 +51,14 @@ def ego_footprint(pose: np.ndarray, length: float, width: float, front: float) -
     c, s = np.cos(pose[..., 2])[..., None], np.sin(pose[..., 2])[..., None]
     x, y = local[:, 0], local[:, 1]
     return np.stack([pose[..., :1] + c * x - s * y, pose[..., 1:2] + s * x + c * y], -1)
+
+
+def touches(polygons: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
+    """Whether discs of ``radius`` (m) at ``points`` (..., 2) touch the ``polygons`` (..., k, 2)
+    (closer than ``radius``, or inside), broadcast against each other: a pedestrian's body against
+    the ego car's footprint (:func:`ego_footprint`)."""
+    polys = shapely.polygons(np.asarray(polygons, dtype=np.float64))
+    return shapely.distance(polys, shapely.points(np.asarray(points, dtype=np.float64))) < radius
 
 
 @dataclass(frozen=True)
@@ -117,6 +126,16 @@ class FreeSpace:
             return None
         t = ((exit.start - entry.start)[0] * v[1] - (exit.start - entry.start)[1] * v[0]) / den
         return entry.start + t * u
+
+    def mouth(self, k: int) -> float:
+        """Distance (m) from the junction centre along arm ``k`` to where the other roads end."""
+        u = np.asarray(self.arms[k].direction)
+        reach = 0.0
+        for j, arm in enumerate(self.arms):
+            s = abs(float(cross2(u, np.asarray(arm.direction))))
+            if j != k and s > 0.1:
+                reach = max(reach, arm.width / 2 / s)
+        return min(reach, self.arms[k].length / 2)
 
     def turn_angle(self, entry: int, exit: int) -> float:
         """Signed heading change (rad, left positive) from driving in along ``entry`` to out along ``exit``."""

@@ -24,7 +24,6 @@ if TYPE_CHECKING:
 
 from .actors import Ego, EgoSpec, Pedestrian, PedestrianSpec
 from .driver import drive, obstacle_times, reach_time, speed_limit
-from .geometry import cross2
 from .route import Route
 from .scene import BUILTIN_MATERIALS, Material, SceneSpec, TJunction, WallOverride, build_scene, layout_name
 from .schema import FieldError, Schema, spec
@@ -309,17 +308,6 @@ class _Ego:
     cruise: float
 
 
-def _mouth(fs: FreeSpace, k: int) -> float:
-    """Distance (m) from the junction centre along arm ``k`` to where the other roads end."""
-    u = np.asarray(fs.arms[k].direction)
-    reach = 0.0
-    for j, arm in enumerate(fs.arms):
-        s = abs(float(cross2(u, np.asarray(arm.direction))))
-        if j != k and s > 0.1:
-            reach = max(reach, arm.width / 2 / s)
-    return min(reach, fs.arms[k].length / 2)
-
-
 def _along(fs: FreeSpace, k: int, distance: float, lateral: float) -> np.ndarray:
     """The point ``distance`` (m) from the centre along arm ``k``, ``lateral`` (m) to its left."""
     a = fs.arms[k]
@@ -334,7 +322,7 @@ def _ego(fs: FreeSpace, kind: str, cfg: SamplerConfig, rng: np.random.Generator)
     ``ego_reach_fraction`` of the duration, and brakes for the turn (lateral acceleration limit)."""
     base = EgoSpec(waypoints=((0.0, 0.0), (1.0, 0.0)))
     front, car_w = base.radar_mount[0], base.width
-    mouth = _mouth(fs, 0)
+    mouth = fs.mouth(0)
     cruise = 0.0
     if kind == "dynamic":
         cruise = _truncated_normal(rng, cfg.ego_speed_mean_kmh, cfg.ego_speed_sd_kmh, cfg.ego_speed_min_kmh, cfg.ego_speed_max_kmh) / 3.6
@@ -444,7 +432,7 @@ def _pedestrian(kind: str, fs: FreeSpace, ego: _Ego, emerge_window: tuple[float,
         k = _side_arm(fs, kind == "nlos_left")
         arm = fs.arms[k]
         lateral = float(rng.uniform(-1, 1)) * max(0.0, arm.width / 2 - 0.8)
-        mouth = _mouth(fs, k)
+        mouth = fs.mouth(k)
         # the nearest start the walls hide from the radar, and the earliest emergence it allows
         candidates = mouth + np.arange(0.25, arm.length - mouth - 1.0, 0.25)
         hidden = fs.nlos(_radar_xy(ego.spec, np.array(0.0)), np.stack([_along(fs, k, d, lateral) for d in candidates]))
@@ -477,7 +465,7 @@ def _pedestrian(kind: str, fs: FreeSpace, ego: _Ego, emerge_window: tuple[float,
             route = (start, corner, end)
         return PedestrianSpec(waypoints=tuple(tuple(float(v) for v in p) for p in route), speed=speed, start_time=start_time,
                               gait_phase=phase, height=height, rcs_dbsm=rcs)
-    mouth = _mouth(fs, 0)
+    mouth = fs.mouth(0)
     ahead = ego.start - ego.spec.radar_mount[0]  # the ego's nose, m from the centre
     near = max(mouth + 1.0, ahead - float(rng.uniform(6.0, 9.0)))
     far = max(mouth + 0.5, near - float(rng.uniform(4.0, 8.0)))
@@ -518,9 +506,7 @@ def check_scenario(scenario: ScenarioSpec, fs: FreeSpace, pedestrian_radius: flo
     """Why the scenario is physically impossible at some time of its duration, or None: the radar
     inside a solid, the ego off the road or into a solid, a pedestrian inside a solid, overlapping
     the ego car's footprint or another pedestrian. Pedestrians are discs of ``pedestrian_radius``."""
-    import shapely
-
-    from .freespace import ego_footprint
+    from .freespace import ego_footprint, touches
 
     times = np.arange(0.0, scenario.duration + step / 2, step)
     ego = scenario.ego
@@ -540,7 +526,7 @@ def check_scenario(scenario: ScenarioSpec, fs: FreeSpace, pedestrian_radius: flo
         bad = fs.in_solid(track, pedestrian_radius)
         if bad.any():
             return f"pedestrian {i} ({scenario.kinds[i] if i < len(scenario.kinds) else 'custom'}) is inside a solid at t = {times[np.argmax(bad)]:.2f} s"
-        near = shapely.distance(shapely.polygons(foot), shapely.points(track)) < pedestrian_radius
+        near = touches(foot, track, pedestrian_radius)
         if near.any():
             return f"pedestrian {i} overlaps the ego car at t = {times[np.argmax(near)]:.2f} s"
     if len(pos) > 1:

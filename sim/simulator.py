@@ -248,9 +248,14 @@ class Simulator:
         verts, faces, _ = body_mesh(bodies)
         return Scatterers.concat(parts), Occluder(verts, faces)
 
-    def frame(self, t: float, rng: np.random.Generator) -> RadarFrame:
-        """Trace and detect the radar frame at time ``t`` (s); all noise is drawn from ``rng``."""
-        radar, yaw, v_radar = self.ego.radar_state(t)
+    def frame(self, t: float, rng: np.random.Generator, ego: Ego | None = None) -> RadarFrame:
+        """Trace and detect the radar frame at time ``t`` (s); all noise is drawn from ``rng``.
+
+        ``ego``: the ego's motion, when it is not the scenario's own (a closed-loop controller
+        drives the scenario's route at speeds of its choosing, :mod:`sim.env`).
+        """
+        ego = self.ego if ego is None else ego
+        radar, yaw, v_radar = ego.radar_state(t)
         bodies = self.bodies(t)
         sc, occluder = self.scatterers(t, radar, bodies)
         cfg = self.config
@@ -265,7 +270,7 @@ class Simulator:
         detections = detect(returns, radar, yaw, cfg.radar, rng)
         return RadarFrame(
             time=float(t),
-            ego_pose=self.ego.pose(np.array(float(t))),
+            ego_pose=ego.pose(np.array(float(t))),
             radar_pose=np.array([radar[0], radar[1], radar[2], yaw]),
             radar_velocity=v_radar,
             detections=detections,
