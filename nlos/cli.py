@@ -426,6 +426,25 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_closedloop(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from sim.schema import load_over
+
+    from .closedloop import ClosedLoopConfig, run_closed_loop
+
+    cfg = load_over(ClosedLoopConfig, ClosedLoopConfig(), args.config)
+    cfg = dataclasses.replace(cfg, **{k: v for k, v in (("speeds_kmh", tuple(args.speeds) if args.speeds else None),
+                                                         ("scenarios", args.scenarios), ("seed", args.seed),
+                                                         ("policies", tuple(args.policies) if args.policies else None))
+                                      if v is not None})
+    result = run_closed_loop(args.run, args.out, cfg, scenes=args.scenes, families=tuple(args.family or ()),
+                             progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, unit="policy x speed"))
+    print((Path(args.out) / "closed_loop.md").read_text())
+    print(f"wrote {args.out}/closed_loop.csv, .json, _run.json and {len(result['figures'])} figures")
+    return 0
+
+
 def _data_arguments(p: argparse.ArgumentParser, positional: bool = False) -> None:
     """The dataset spec and its reader configuration, read by :func:`_open`."""
     text = "dataset directory or spec (synthetic:, ghost:, radarscenes:, rosbag:)"
@@ -554,6 +573,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=_new_or_directory, default=Path("sweeps"), help="output directory (default: sweeps/)")
     _threads_argument(p)
     p.set_defaults(func=_cmd_sweep, seed=None)
+
+    p = sub.add_parser("closedloop", help="collision warning and AEB in the gymnasium environment: LOS-only, NLOS-aware "
+                                          "and oracle braking over the same seeded scenarios, against ego speed")
+    p.add_argument("--run", type=_directory, help="a trained run (nlos train); needed by the los_only and nlos_aware policies")
+    p.add_argument("--family", nargs="+", metavar="NAME",
+                   help="junction families to draw the scenes from: t_junction, l_junction, cross, y_junction, or a family file (.toml)")
+    p.add_argument("--scenes", type=_file, nargs="+", metavar="FILE",
+                   help="scene files to draw from (default: the built-in B1, unless --family is given)")
+    p.add_argument("--speeds", type=_number(1.0, 130.0, "km/h"), nargs="+", metavar="KMH",
+                   help="ego speeds in km/h (default 10 20 30 40 50)")
+    p.add_argument("--scenarios", type=_integer(1), help="scenarios per speed (default 4)")
+    p.add_argument("--policies", nargs="+", choices=("no_aeb", "los_only", "nlos_aware", "oracle"),
+                   help="the policies to run (default: all)")
+    _seed_argument(p, "seed of the scenarios, the same for every policy (default 0)")
+    p.add_argument("--config", type=_file, help="closed-loop configuration (TOML: ClosedLoopConfig fields: warning_ttc, "
+                                                 "brake_margin, [tracker], [tracer], [env], ...)")
+    p.add_argument("--out", type=_new_or_directory, default=Path("closedloop"), help="output directory (default: closedloop/)")
+    _threads_argument(p)
+    p.set_defaults(func=_cmd_closedloop, seed=None)
 
     p = sub.add_parser("stats", help="the realism report of a dataset beside the paper's figures")
     _data_arguments(p, positional=True)

@@ -288,6 +288,12 @@ class RadarEnv(gym.Env):
 
     # --- episode -----------------------------------------------------------------------------
 
+    @property
+    def scenario(self) -> ScenarioSpec | None:
+        """The current episode's scenario (None before the first reset): what a driver knows of
+        it is its own route (``scenario.ego``); the pedestrians in it are ground truth."""
+        return None if self._ep is None else self._ep.scenario
+
     def _sample(self, seed: int) -> ScenarioSpec:
         from .generate import GenerationConfig, sample_planned
 

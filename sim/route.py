@@ -82,6 +82,20 @@ class Route:
     def total_length(self) -> float:
         return float(self.start_s[-1] + self.length[-1])
 
+    def tail(self, s: float) -> "Route":
+        """The rest of the route from arc length ``s`` (m, clamped to the route), whose own arc
+        length starts at 0 there: ``tail(s).evaluate(u)`` is ``evaluate(s + u)``."""
+        s = float(np.clip(s, 0.0, self.total_length))
+        i = int(np.clip(np.searchsorted(self.start_s, s, side="right") - 1, 0, len(self.start_s) - 1))
+        pos, heading, _ = self.evaluate(np.array(s))
+        return Route(
+            start_s=np.concatenate([[0.0], self.start_s[i + 1:] - s]),
+            length=np.concatenate([[self.start_s[i] + self.length[i] - s], self.length[i + 1:]]),
+            p0=np.vstack([pos[None], self.p0[i + 1:]]),
+            heading0=np.concatenate([[float(heading)], self.heading0[i + 1:]]),
+            turn=self.turn[i:].copy(),
+        )
+
     def evaluate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position (..., 2), heading (...,) rad and signed curvature (...,) 1/m at arc length ``s``.
 

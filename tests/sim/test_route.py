@@ -315,3 +315,14 @@ def test_bad_waypoints_raise(points):
 def test_bad_speed_profile_raises(times, speeds):
     with pytest.raises(ValueError):
         SpeedProfile(np.array(times, float), np.array(speeds, float))
+
+
+@pytest.mark.parametrize("s", [0.0, 3.2, 9.9, 14.0, 1e3])
+def test_the_tail_of_a_route_continues_it_from_any_arc_length(s):
+    route = Route.from_waypoints(np.array([[0.0, 0.0], [8.0, 0.0], [8.0, 6.0], [2.0, 9.0]]), 2.0)
+    tail = route.tail(s)
+    start = min(s, route.total_length)
+    assert tail.total_length == pytest.approx(route.total_length - start)
+    u = np.linspace(0.0, tail.total_length, 37)
+    for a, b in zip(tail.evaluate(u), route.evaluate(start + u)):
+        np.testing.assert_allclose(a, b, atol=1e-9)

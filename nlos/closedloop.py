@@ -1,0 +1,414 @@
+"""Closed loop: collision warning and automatic emergency braking in the radar environment.
+
+Every episode of :class:`sim.env.RadarEnv` is driven by a cruise driver (the scenario's speed on
+the straights, the sampler's lateral-acceleration limit in the turns, :func:`sim.driver.speed_limit`)
+and one AEB policy, told apart by what it perceives pedestrians by:
+
+* ``no_aeb``: nothing (the driver alone: how often the scenarios end in a collision);
+* ``los_only``: tracks of the method's direct estimates only (1st-bounce clusters: what a sensor
+  that does not use the reflections sees);
+* ``nlos_aware``: tracks of all the method's estimates, direct and mirrored (:class:`OnlineLocalizer`,
+  :class:`nlos.tracking.Tracker`);
+* ``oracle``: the ground-truth pedestrians.
+
+The ego's side is the same for all: the odometry readings of the observation, dead-reckoned from
+the start pose (the data pipeline's odometry frame), give the distance along the known route and
+the radar pose; the planned trajectory is the rest of the route at the current speed. The time to
+collision (:func:`nlos.tracking.time_to_collision`) of every perceived pedestrian (a track: the
+confirmed ones, at their filtered velocity) gives a *warning* when it falls under
+``warning_ttc``; the AEB brakes at the environment's full deceleration from when it falls under
+the time the car needs to stop plus ``brake_margin`` until it is back above ``warning_ttc`` (or
+the car stands), and the driver drives otherwise.
+
+:func:`run_closed_loop` runs every policy over the same seeded scenarios at each ego speed and
+scores, per policy and speed: the collision rate; the minimum true time to collision (ground
+truth against the true ego, capped at the horizon, 0 for a collision), averaged over episodes;
+the warning lead over LOS-only (its first warning's time minus the policy's, over the scenarios
+where both warned); false warnings per km (warning onsets with no pedestrian truly on a
+collision course, no finite true time to collision within the horizon, from ``false_window``
+seconds before to as long after); and, for ``nlos_aware``,
+frame-level and tracked NLOS recall and ID switches against the ground truth.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from sim.camera import CameraConfig, extrinsics, pose_matrix
+from sim.driver import speed_limit
+from sim.env import EnvConfig, RadarEnv
+from sim.geometry import to_local
+from sim.provenance import git_commit, versions
+from sim.route import Route, SpeedProfile, Trajectory
+from sim.scenario import SamplerConfig, ScenarioSpec
+from sim.schema import ConfigError, FieldError, Schema, spec, to_dict
+
+from .bench.report import jsonable, write_table
+from .data import FrameDataset, collate
+from .datasets import Sequence
+from .labels import radar_poses
+from .metrics import LocalizationScore, TrackScore
+from .tracer import SOURCE_DIRECT, Estimates, TracerConfig, trace
+from .tracking import Footprint, Tracker, TrackerConfig, time_to_collision
+from .train import TrainConfig, load_run
+
+__all__ = ["POLICIES", "ClosedLoopConfig", "Odometer", "OnlineLocalizer", "EpisodeResult", "TrackingScores", "run_episode",
+           "run_closed_loop"]
+
+#: The policies, in the order of the tables.
+POLICIES = ("no_aeb", "los_only", "nlos_aware", "oracle")
+#: The metrics of every policy and speed.
+METRICS = ("collision_rate", "min_ttc_s", "warning_lead_s", "false_warnings_per_km")
+
+
+@dataclass(frozen=True)
+class ClosedLoopConfig(Schema):
+    """The evaluation: ``scenarios`` seeded scenarios per ego speed (km/h), the same for every
+    policy; the warning threshold and braking margin (s), the time-to-collision horizon (s),
+    the window (s) around a warning in which no true collision course makes it false, the driver's speed-tracking gain (1/s); ``gate`` (m)
+    and ``min_points`` of the tracking scores (as the benchmark's); the tracker, the tracer, and the
+    environment (by default every hidden pedestrian crosses the junction: a conflict with the ego)."""
+
+    speeds_kmh: tuple[float, ...] = spec((10.0, 20.0, 30.0, 40.0, 50.0), min=1.0, max=130.0, min_length=1)
+    scenarios: int = spec(4, min=1, max=100_000)
+    seed: int = spec(0, min=0)
+    policies: tuple[str, ...] = spec(POLICIES, min_length=1)
+    warning_ttc: float = spec(3.0, gt=0.0, max=30.0)
+    brake_margin: float = spec(0.6, min=0.0, max=10.0)
+    horizon: float = spec(5.0, gt=0.0, max=30.0)
+    false_window: float = spec(1.0, min=0.0, max=10.0)
+    driver_gain: float = spec(2.0, gt=0.0, max=50.0)
+    gate: float = spec(2.0, gt=0.0, max=50.0)
+    min_points: int = spec(3, min=1, max=10_000)
+    tracker: TrackerConfig = spec(factory=TrackerConfig)
+    tracer: TracerConfig = spec(factory=TracerConfig)
+    env: EnvConfig = spec(factory=lambda: EnvConfig(sampler=SamplerConfig(crossing_share=1.0)))
+
+    def _check(self) -> None:
+        unknown = [p for p in self.policies if p not in POLICIES]
+        if unknown:
+            raise FieldError("policies", f"unknown policy {unknown[0]!r}; expected some of {', '.join(POLICIES)}")
+
+
+class Odometer:
+    """Dead reckoning of wheel-speed and yaw-rate readings (trapezoidal, per frame) from a start
+    pose ``[x, y, yaw]`` (world, m, rad): the ego pose, its radar's and the distance driven (m)."""
+
+    def __init__(self, start: np.ndarray, reading: np.ndarray, radar_mount: np.ndarray):
+        self.pose = np.asarray(start, dtype=np.float64).copy()
+        self.distance = 0.0
+        self.last = np.asarray(reading, dtype=np.float64)
+        self.mount = radar_mount
+
+    def update(self, reading: np.ndarray, dt: float) -> None:
+        reading = np.asarray(reading, dtype=np.float64)
+        ds, dyaw = (self.last + reading) / 2 * dt
+        ds = max(float(ds), 0.0)  # the car never reverses
+        mid = self.pose[2] + dyaw / 2
+        self.pose += [ds * math.cos(mid), ds * math.sin(mid), dyaw]
+        self.distance += ds
+        self.last = reading
+
+    @property
+    def speed(self) -> float:
+        return max(float(self.last[0]), 0.0)
+
+    @property
+    def radar_pose(self) -> np.ndarray:
+        return radar_poses(self.pose[None], self.mount)[0]
+
+
+class OnlineLocalizer:
+    """The method on a live stream: the last K frames (radar points, odometry pose, camera image)
+    become one sample exactly as :class:`nlos.data.FrameDataset` builds it from a recording, then
+    the model and the physics-guided tracer (:func:`nlos.tracer.trace`) localize the pedestrians
+    of the newest frame (its radar frame)."""
+
+    def __init__(self, model: torch.nn.Module, cfg: TrainConfig, tracer: TracerConfig, camera: CameraConfig | None):
+        self.model, self.cfg, self.tracer, self.camera = model.eval(), cfg, tracer, camera
+        self.frames: deque = deque(maxlen=cfg.data.history)
+
+    def start(self, radar_mount: tuple[float, ...]) -> None:
+        """A new stream, from a radar mounted at ``[x, y, z, yaw_deg]`` (ego frame)."""
+        mx, my, mz, myaw = radar_mount
+        self.mount = np.array([mx, my, math.radians(myaw)])
+        self.height = float(mz)
+        if self.camera is not None:
+            # the camera's pose in the radar frame, from the rigid mounts of both
+            self.cam_to_radar = np.linalg.inv(pose_matrix(self.mount, self.height)) @ extrinsics(self.camera, np.zeros(3))
+        self.frames.clear()
+
+    def __call__(self, t: float, points: np.ndarray, ego_pose: np.ndarray, image: np.ndarray | None) -> Estimates:
+        """Estimates of a new frame at ``t`` (s): its points (n, >= 4) ``[x, y, doppler, rcs,
+        ...]`` (radar frame), the odometry ego pose (3,) and, for a camera model, the image (H, W, 3)."""
+        sample = self.sample(t, points, ego_pose, image)
+        with torch.no_grad():
+            out = self.model(collate([sample]))
+        xy = self.frames[-1][1][:, :2].astype(np.float64)
+        pred = out.point_logits.argmax(1).numpy()
+        return trace(xy, pred, torch.sigmoid(out.surface_logits[0]).numpy(), self.cfg.data.bev, self.tracer)
+
+    def sample(self, t: float, points: np.ndarray, ego_pose: np.ndarray, image: np.ndarray | None) -> dict:
+        """Add a new frame (as :meth:`__call__`) and return its sample (:meth:`FrameDataset.__getitem__`)."""
+        self.frames.append((t, np.asarray(points[:, :4], dtype=np.float32), np.asarray(ego_pose, dtype=np.float64), image))
+        counts = [len(f[1]) for f in self.frames]
+        cam = self.camera
+        seq = Sequence(name="live", ego="dynamic", split=None, layout=None, time=np.array([f[0] for f in self.frames]),
+                       offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+                       points=np.concatenate([f[1] for f in self.frames]), labels=np.full(sum(counts), -1, dtype=np.int64),
+                       odometry=np.stack([f[2] for f in self.frames]), pose=None, radar_mount=self.mount,
+                       radar_height=self.height)
+        if cam is not None:
+            seq.images = np.stack([f[3] for f in self.frames])
+            seq.camera = {"model": cam.model, "width": cam.width, "height": cam.height, "hfov_deg": cam.hfov_deg,
+                          "mount": list(cam.mount)}
+            seq.cam_to_radar = self.cam_to_radar
+        return FrameDataset([seq], self.cfg.data, use_camera=self.cfg.uses_camera)[len(self.frames) - 1]
+
+
+@dataclass
+class EpisodeResult:
+    """One episode: whether and how fast it collided, the distance driven (m), the steps, the
+    first warning (s; None: none), the warning onsets that were false, the smallest true time to
+    collision (s, capped at the horizon) and the wall time of the steps (s)."""
+
+    collided: bool
+    impact_speed: float
+    distance: float
+    steps: int
+    first_warning: float | None
+    false_warnings: int
+    min_ttc: float
+    wall_s: float
+
+
+@dataclass
+class TrackingScores:
+    """Frame-level and tracked localization scores and identity scores, accumulated over the
+    episodes of a tracked policy (pedestrians keyed by episode seed and index)."""
+
+    gate: float
+    frame: LocalizationScore = field(init=False)
+    tracked: LocalizationScore = field(init=False)
+    identity: TrackScore = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.frame, self.tracked, self.identity = LocalizationScore(self.gate), LocalizationScore(self.gate), TrackScore(self.gate)
+
+    def result(self) -> dict:
+        fr, tr = self.frame.result(), self.tracked.result()
+        return {"nlos_recall_frame": fr["nlos_recall"], "nlos_recall_tracked": tr["nlos_recall"],
+                "nlos_error_frame_m": fr["nlos_error_m"], "nlos_error_tracked_m": tr["nlos_error_m"],
+                "los_recall_frame": fr["los_recall"], "los_recall_tracked": tr["los_recall"],
+                "false_positives_per_frame_frame": fr["false_positives_per_frame"],
+                "false_positives_per_frame_tracked": tr["false_positives_per_frame"],
+                "nlos_pedestrian_frames": fr["nlos_pedestrian_frames"], "nlos_pedestrians": fr["nlos_pedestrians"],
+                **self.identity.result()}
+
+
+def _planned(route: Route, s: float, v: float) -> Trajectory:
+    """The rest of the route from ``s`` (m) at constant speed ``v`` (m/s), time 0 now."""
+    return Trajectory(route.tail(s), SpeedProfile.constant(max(v, 0.0)))
+
+
+def _observed(info: dict, pedestrians: int, min_points: int) -> np.ndarray:
+    """(P,) whether the radar returned at least ``min_points`` pedestrian-bounce points from each."""
+    lab, inst = info["radar_label"], info["radar_instance"]
+    hits = inst[(lab >= 1) & (lab <= 3) & (inst >= 0)]
+    return np.bincount(hits, minlength=pedestrians)[:pedestrians] >= min_points
+
+
+def run_episode(env: RadarEnv, seed: int, policy: str, cfg: ClosedLoopConfig, localizer: OnlineLocalizer | None = None,
+                scores: TrackingScores | None = None, scenario: ScenarioSpec | None = None) -> EpisodeResult:
+    """Drive one episode (``env.reset(seed=seed)``, of ``scenario`` if given) with ``policy``;
+    ``localizer`` for the tracked policies, whose estimates and tracks ``scores`` (if given)
+    scores against the truth."""
+    obs, info = env.reset(seed=seed, options={"scenario": scenario} if scenario is not None else None)
+    scenario = env.scenario
+    ego = scenario.ego
+    route = Route.from_waypoints(np.asarray(ego.waypoints), ego.corner_radius)
+    sampler, env_cfg = env.config.sampler, env.config
+    cruise = float(ego.speed_knots[0][1])
+    limit_grid = np.linspace(0.0, route.total_length, max(2, int(route.total_length / 0.25) + 1))
+    limit = speed_limit(route, limit_grid, cruise=cruise, turn_limit=sampler.ego_turn_speed_kmh / 3.6,
+                        lateral_accel=sampler.ego_lateral_accel, brake=sampler.ego_brake, accel=sampler.ego_accel)
+    footprint = Footprint(ego.length, ego.width, ego.length - ego.radar_mount[0])
+    radius = sampler.pedestrian_radius
+    # the odometry frame starts at the true start pose, as the recordings' odometry does
+    odo = Odometer(info["ego_pose"], obs["odometry"], np.array([ego.radar_mount[0], ego.radar_mount[1], math.radians(ego.radar_mount[3])]))
+    tracker = Tracker(cfg.tracker) if policy in ("los_only", "nlos_aware") else None
+    if localizer is not None:
+        localizer.start(ego.radar_mount)
+    warnings, true_ttc = [], []
+    collided, impact, steps, wall, braking = False, 0.0, 0, 0.0, False
+    while True:
+        t0 = time.perf_counter()
+        now = info["time"]
+        present = info["pedestrians"]["present"]
+        truth = info["pedestrians"]["position"][present]
+        truth_v = info["pedestrians"]["velocity"][present]
+        true_plan = _planned(route, info["route_s"], info["ego_speed"])
+        true_ttc.append(float(np.min(time_to_collision(true_plan, 0.0, truth, truth_v, footprint, radius, cfg.horizon),
+                                     initial=math.inf)))
+        # what the policy perceives, world (odometry) frame
+        if policy == "oracle":
+            seen, seen_v = truth, truth_v
+        elif tracker is not None:
+            est = localizer(now, obs["radar"][obs["radar_mask"] == 1], odo.pose, obs.get("camera"))
+            keep = est.source == SOURCE_DIRECT if policy == "los_only" else np.ones(len(est), dtype=bool)
+            pose = odo.radar_pose
+            tracks = tracker.step(now, pose, est.position[keep], est.source[keep])
+            shown = tracks.confirmed
+            seen, seen_v = tracks.position[shown], tracks.velocity[shown]
+            if scores is not None:
+                rp = info["radar_pose"]
+                local_truth = to_local(truth, rp[:2], rp[3])
+                observed = _observed(info, len(truth), cfg.min_points)
+                nlos = info["pedestrians"]["nlos"][present]
+                ids = [(seed, p) for p in range(len(truth))]
+                local_tracks = to_local(seen, pose[:2], pose[2])
+                scores.frame.add(est.position[keep], local_truth, nlos, observed, ids=ids, group=seed)
+                scores.tracked.add(local_tracks, local_truth, nlos, observed, ids=ids, group=seed)
+                scores.identity.add([(seed, int(k)) for k in tracks.ids[shown]], local_tracks, local_truth, observed, ids)
+        else:
+            seen, seen_v = np.zeros((0, 2)), np.zeros((0, 2))
+        ttc = float(np.min(time_to_collision(_planned(route, odo.distance, odo.speed), 0.0, seen, seen_v, footprint, radius,
+                                             cfg.horizon), initial=math.inf))
+        warnings.append(ttc < cfg.warning_ttc)
+        target = float(np.interp(odo.distance, limit_grid, limit))
+        accel = cfg.driver_gain * (target - odo.speed)
+        accel = float(np.clip(accel, -sampler.ego_yield_brake, sampler.ego_accel))
+        # braking starts when stopping takes all the time left, and holds (no bang-bang) until
+        # no perceived pedestrian is within the warning time any more
+        braking = ttc < (cfg.warning_ttc if braking else odo.speed / env_cfg.max_brake + cfg.brake_margin)
+        if braking:
+            accel = -env_cfg.max_brake
+        obs, _, terminated, truncated, info = env.step(np.array([accel], dtype=np.float32))
+        odo.update(obs["odometry"], env.dt)
+        steps += 1
+        wall += time.perf_counter() - t0
+        if info["collision"]:
+            collided, impact = True, info["impact_speed"]
+        if terminated or truncated:
+            break
+    true_ttc = np.array(true_ttc)
+    window = max(1, int(round(cfg.false_window / env.dt)))
+    onsets = [k for k in range(len(warnings)) if warnings[k] and (k == 0 or not warnings[k - 1])]
+    false = sum(bool(np.all(np.isinf(true_ttc[max(0, k - window):k + window + 1]))) for k in onsets)
+    first = onsets[0] * env.dt if onsets else None
+    return EpisodeResult(collided, float(impact), float(info["route_s"]), steps, first, false,
+                         0.0 if collided else float(min(true_ttc.min(initial=math.inf), cfg.horizon)), wall)
+
+
+def _env_config(base: EnvConfig, speed_kmh: float, camera: bool) -> EnvConfig:
+    """The environment of one speed: the sampler's ego cruises at exactly ``speed_kmh``."""
+    v = float(speed_kmh)
+    sampler = dataclasses.replace(base.sampler, ego_speed_mean_kmh=v, ego_speed_sd_kmh=0.0, ego_speed_min_kmh=v,
+                                  ego_speed_max_kmh=v)
+    return dataclasses.replace(base, sampler=sampler, use_camera=camera)
+
+
+def _seed(cfg: ClosedLoopConfig, speed_index: int, i: int) -> int:
+    """The episode seed of scenario ``i`` at speed ``speed_index``, the same for every policy."""
+    return int(np.random.SeedSequence([cfg.seed, speed_index, i]).generate_state(1)[0])
+
+
+def _summaries(results: dict, cfg: ClosedLoopConfig) -> dict:
+    """Per policy and metric, the value per speed (km/h); see the module docstring."""
+    out: dict = {}
+    for policy, by_speed in results.items():
+        out[policy] = {m: {} for m in (*METRICS, "warning_lead_scenarios", "episodes", "km")}
+        for speed, eps in by_speed.items():
+            key = f"{speed:g}"
+            km = sum(e.distance for e in eps) / 1000.0
+            leads = [base.first_warning - e.first_warning for e, base in zip(eps, results.get("los_only", {}).get(speed, []))
+                     if e.first_warning is not None and base.first_warning is not None]
+            o = out[policy]
+            o["collision_rate"][key] = float(np.mean([e.collided for e in eps]))
+            o["min_ttc_s"][key] = float(np.mean([e.min_ttc for e in eps]))
+            o["warning_lead_s"][key] = float(np.mean(leads)) if leads else float("nan")
+            o["warning_lead_scenarios"][key] = len(leads)
+            o["false_warnings_per_km"][key] = sum(e.false_warnings for e in eps) / km if km > 0 else float("nan")
+            o["episodes"][key] = len(eps)
+            o["km"][key] = km
+    return out
+
+
+def _plot(out: Path, summary: dict, speeds: tuple[float, ...]) -> list[str]:
+    """One PNG per metric: each policy against the ego speed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = []
+    for metric in METRICS:
+        fig, ax = plt.subplots(figsize=(5, 3.4))
+        for policy, o in summary.items():
+            ax.plot(speeds, [o[metric][f"{v:g}"] for v in speeds], marker="o", label=policy)
+        ax.set_xlabel("ego speed (km/h)")
+        ax.set_ylabel(metric)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        name = f"closed_loop_{metric}.png"
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        names.append(name)
+    return names
+
+
+def run_closed_loop(run: str | Path | None, out: str | Path | None, cfg: ClosedLoopConfig = ClosedLoopConfig(),
+                    scenes: list | None = None, families: tuple[str, ...] = (), progress: Callable | None = None) -> dict:
+    """Every policy of ``cfg.policies`` over the same seeded scenarios at every speed (see the
+    module docstring); the tracked policies need ``run`` (a trained run). Writes
+    ``OUT/closed_loop.md``, ``.csv``, ``.json`` (the table), ``closed_loop_run.json`` (with the
+    configuration, commit and versions) and one PNG per metric when ``out`` is given; returns the
+    figures: per policy and metric, a value per speed (km/h), plus ``tracking`` and ``steps_per_s``
+    (closed-loop steps per second of each policy, perception included)."""
+    wrap = progress or (lambda it, total, desc: it)
+    needs_model = any(p in ("los_only", "nlos_aware") for p in cfg.policies)
+    if needs_model and run is None:
+        raise ConfigError("the los_only and nlos_aware policies need a trained run (--run)")
+    model, train_cfg, _ = load_run(run) if needs_model else (None, None, None)
+    camera = bool(needs_model and train_cfg.uses_camera)
+    results: dict = {p: {} for p in cfg.policies}
+    wall: dict = {p: [0.0, 0] for p in cfg.policies}
+    jobs = [(j, v, p) for j, v in enumerate(cfg.speeds_kmh) for p in cfg.policies]
+    scores = TrackingScores(cfg.gate)
+    for j, speed, policy in wrap(jobs, total=len(jobs), desc="closed loop"):
+        tracked = policy in ("los_only", "nlos_aware")
+        env = RadarEnv(scenes, families, config=_env_config(cfg.env, speed, camera and tracked))
+        localizer = OnlineLocalizer(model, train_cfg, cfg.tracer, env.config.camera if camera else None) if tracked else None
+        eps = [run_episode(env, _seed(cfg, j, i), policy, cfg, localizer, scores if policy == "nlos_aware" else None)
+               for i in range(cfg.scenarios)]
+        results[policy][speed] = eps
+        wall[policy][0] += sum(e.wall_s for e in eps)
+        wall[policy][1] += sum(e.steps for e in eps)
+    summary = _summaries(results, cfg)
+    figures = {**summary, "tracking": scores.result() if "nlos_aware" in cfg.policies else {},
+               "steps_per_s": {p: (n / s if s > 0 else float("nan")) for p, (s, n) in wall.items()}}
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        columns = ["policy", "speed (km/h)", *METRICS, "episodes"]
+        rows = [[p, v, *(summary[p][m][f"{v:g}"] for m in METRICS), summary[p]["episodes"][f"{v:g}"]]
+                for p in cfg.policies for v in cfg.speeds_kmh]
+        write_table(out, "closed_loop", f"Closed loop: AEB policies, {cfg.scenarios} scenarios per speed, seed {cfg.seed}",
+                    columns, rows, f"warning lead: over LOS-only, where both warned; min TTC capped at {cfg.horizon:g} s.")
+        figures["figures"] = _plot(out, summary, cfg.speeds_kmh)
+        record = jsonable({**figures, "run": str(run) if run else None, "config": to_dict(cfg), "git_commit": git_commit(),
+                           "versions": versions()})
+        (out / "closed_loop_run.json").write_text(json.dumps(record, indent=1) + "\n")
+    return jsonable(figures)
+

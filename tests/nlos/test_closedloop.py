@@ -1,0 +1,111 @@
+"""Closed loop: dead reckoning, the online localizer against the offline pipeline, AEB against hand
+geometry, and the closedloop command."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from nlos.bev import BevConfig
+from nlos.cli import main
+from nlos.closedloop import ClosedLoopConfig, Odometer, OnlineLocalizer, run_episode
+from nlos.data import DataConfig, FrameDataset
+from nlos.datasets import open_dataset
+from nlos.model import ModelConfig, build_model
+from nlos.tracer import TracerConfig
+from nlos.train import TrainConfig
+from sim.actors import EgoSpec, PedestrianSpec
+from sim.camera import CameraConfig
+from sim.env import EnvConfig, RadarEnv
+from sim.scenario import ScenarioSpec
+from sim.scene import builtin_scene, load_scene
+from sim.simulator import SimulationConfig
+
+FAST = SimulationConfig(max_order=2, patch_spacing=0.5, points_per_part=2)
+V20 = 20 / 3.6
+
+
+def test_the_odometer_dead_reckons_a_constant_turn():
+    v, w, dt = 5.0, 0.2, 0.1
+    odo = Odometer(np.array([1.0, 2.0, 0.3]), np.array([v, w]), np.array([3.6, 0.0, 0.0]))
+    for _ in range(30):
+        odo.update(np.array([v, w]), dt)
+    heading = 0.3 + w * 3.0
+    r = v / w  # the circle driven, centred left of the start
+    expected = np.array([1.0 + r * (math.sin(heading) - math.sin(0.3)), 2.0 + r * (math.cos(0.3) - math.cos(heading))])
+    np.testing.assert_allclose(odo.pose[:2], expected, atol=2e-3)
+    assert odo.pose[2] == pytest.approx(heading) and odo.distance == pytest.approx(15.0)
+    np.testing.assert_allclose(odo.radar_pose[:2], expected + 3.6 * np.array([math.cos(heading), math.sin(heading)]), atol=2e-3)
+
+
+def test_the_online_localizer_builds_the_samples_of_the_offline_pipeline(tiny_dataset):
+    cfg = TrainConfig(data=DataConfig(bev=BevConfig(resolution=1.0), history=3),
+                      model=ModelConfig(channels=8, point_hidden=16, image_channels=8, depth_bins=8, heads=2, attention_layers=1))
+    seq = next(s for s in open_dataset(tiny_dataset) if s.ego == "dynamic")
+    offline = FrameDataset([seq], cfg.data, use_camera=True)
+    torch.manual_seed(0)
+    online = OnlineLocalizer(build_model(cfg), cfg, TracerConfig(), CameraConfig(width=64, height=32))
+    mount = seq.radar_mount
+    online.start((mount[0], mount[1], seq.radar_height, math.degrees(mount[2])))
+    for k in range(6):
+        live = online.sample(float(seq.time[k]), seq.points[seq.frame(k)], seq.odometry[k], seq.images[k])
+        ref = offline[k]
+        assert live["n_query"] == ref["n_query"]
+        assert torch.equal(live["points"], ref["points"])  # the K frames, compensated by the same odometry
+        assert torch.equal(live["image"], ref["image"])
+        torch.testing.assert_close(live["rays"], ref["rays"], atol=1e-5, rtol=0)  # camera pose from the mounts
+        torch.testing.assert_close(live["camera_origin"], ref["camera_origin"], atol=1e-5, rtol=0)
+
+
+def _crossing() -> ScenarioSpec:
+    """The ego at 20 km/h on B1's centre line (its body across y = -0.9 .. 0.9 m), its nose
+    reaching the edge of a pedestrian crossing at x = -12 m (1.4 m/s, from y = 2.5 to -2.5 m, out
+    of the car's way at the end) after 2.15 s."""
+    nose0 = -12.0 - 0.3 - V20 * 2.15
+    scene = load_scene(builtin_scene("b1.toml")).spec
+    ego = EgoSpec(waypoints=((nose0 - 3.6, 0.0), (0.0, 0.0)), speed_knots=((0.0, V20),), corner_radius=0.0)
+    ped = PedestrianSpec(waypoints=((-12.0, 2.5), (-12.0, -2.5)), speed=1.4)
+    return ScenarioSpec(scene=scene, ego=ego, pedestrians=(ped,), kinds=("custom",), duration=4.0)
+
+
+def test_the_oracle_brakes_for_the_crossing_pedestrian_that_the_driver_alone_hits():
+    cfg = ClosedLoopConfig()
+    env = RadarEnv(config=EnvConfig(simulation=FAST))
+    alone = run_episode(env, 0, "no_aeb", cfg, scenario=_crossing())
+    # the first frame after 2.15 s; the pedestrian (y = -0.58 m) in front of the car
+    assert alone.collided and alone.steps == 22 and alone.first_warning is None and alone.min_ttc == 0.0
+    assert alone.impact_speed == pytest.approx(V20, rel=0.03)  # the driver holds the speed the odometry reads
+    aeb = run_episode(env, 0, "oracle", cfg, scenario=_crossing())
+    assert not aeb.collided and aeb.false_warnings == 0
+    # from the start the pedestrian is on a collision course 2.15 s ahead (< the 3 s threshold)
+    assert aeb.first_warning == 0.0
+    # full braking from the first frame whose time to collision is under v / 8 + 0.6 = 1.29 s (0.9 s:
+    # 1.25 s), and again whenever the driver's speeding up brings it back under that threshold
+    assert 1.0 < aeb.min_ttc < 1.25 + 0.02
+    assert aeb.steps == 40  # it waits and drives on once the pedestrian is past: the scenario's 4 s
+
+
+def test_closedloop_writes_its_table_and_needs_a_run_for_the_tracked_policies(tmp_path, capsys):
+    config = tmp_path / "closedloop.toml"
+    config.write_text("[env.simulation]\nmax_order = 2\npatch_spacing = 0.5\npoints_per_part = 2\n")
+    out = tmp_path / "out"
+    assert main(["closedloop", "--policies", "no_aeb", "oracle", "--speeds", "20", "--scenarios", "1", "--config", str(config),
+                 "--out", str(out)]) == 0
+    table = json.loads((out / "closed_loop.json").read_text())
+    assert [r[0] for r in table["rows"]] == ["no_aeb", "oracle"]
+    record = json.loads((out / "closed_loop_run.json").read_text())
+    assert set(record["oracle"]) >= {"collision_rate", "min_ttc_s", "warning_lead_s", "false_warnings_per_km"}
+    assert list(record["oracle"]["collision_rate"]) == ["20"]
+    assert len(record["figures"]) == 4 and all((out / f).exists() for f in record["figures"])
+    assert main(["closedloop", "--policies", "nlos_aware", "--out", str(tmp_path / "x")]) == 2
+    assert "need a trained run" in capsys.readouterr().err
+
+
+def test_an_unknown_policy_is_a_configuration_error():
+    with pytest.raises(ValueError, match="unknown policy 'brake_always'"):
+        dataclasses.replace(ClosedLoopConfig(), policies=("oracle", "brake_always"))
