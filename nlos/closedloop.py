@@ -23,8 +23,8 @@ the car stands), and the driver drives otherwise.
 :func:`run_closed_loop` runs every policy over the same seeded scenarios at each ego speed and
 scores, per policy and speed: the collision rate; the minimum true time to collision (ground
 truth against the true ego, capped at the horizon, 0 for a collision), averaged over episodes;
-the warning lead over LOS-only (its first warning's time minus the policy's, over the scenarios
-where both warned); false warnings per km (warning onsets with no pedestrian truly on a
+the warning lead over LOS-only (the time of its first true warning minus the policy's, over the
+scenarios where both gave one; a true warning is one that is not false); false warnings per km (warning onsets with no pedestrian truly on a
 collision course, no finite true time to collision within the horizon, from ``false_window``
 seconds before to as long after); and, for ``nlos_aware``,
 frame-level and tracked NLOS recall and ID switches against the ground truth.
@@ -179,7 +179,7 @@ class OnlineLocalizer:
 @dataclass
 class EpisodeResult:
     """One episode: whether and how fast it collided, the distance driven (m), the steps, the
-    first warning (s; None: none), the warning onsets that were false, the smallest true time to
+    first true warning (s; None: none), the warning onsets that were false, the smallest true time to
     collision (s, capped at the horizon) and the wall time of the steps (s)."""
 
     collided: bool
@@ -304,9 +304,10 @@ def run_episode(env: RadarEnv, seed: int, policy: str, cfg: ClosedLoopConfig, lo
     true_ttc = np.array(true_ttc)
     window = max(1, int(round(cfg.false_window / env.dt)))
     onsets = [k for k in range(len(warnings)) if warnings[k] and (k == 0 or not warnings[k - 1])]
-    false = sum(bool(np.all(np.isinf(true_ttc[max(0, k - window):k + window + 1]))) for k in onsets)
-    first = onsets[0] * env.dt if onsets else None
-    return EpisodeResult(collided, float(impact), float(info["route_s"]), steps, first, false,
+    false = [bool(np.all(np.isinf(true_ttc[max(0, k - window):k + window + 1]))) for k in onsets]
+    real = [k for k, f in zip(onsets, false) if not f]
+    first = real[0] * env.dt if real else None
+    return EpisodeResult(collided, float(impact), float(info["route_s"]), steps, first, sum(false),
                          0.0 if collided else float(min(true_ttc.min(initial=math.inf), cfg.horizon)), wall)
 
 
@@ -405,7 +406,8 @@ def run_closed_loop(run: str | Path | None, out: str | Path | None, cfg: ClosedL
         rows = [[p, v, *(summary[p][m][f"{v:g}"] for m in METRICS), summary[p]["episodes"][f"{v:g}"]]
                 for p in cfg.policies for v in cfg.speeds_kmh]
         write_table(out, "closed_loop", f"Closed loop: AEB policies, {cfg.scenarios} scenarios per speed, seed {cfg.seed}",
-                    columns, rows, f"warning lead: over LOS-only, where both warned; min TTC capped at {cfg.horizon:g} s.")
+                    columns, rows, f"warning lead: of the first true warning, over LOS-only, where both gave one; min TTC "
+                    f"capped at {cfg.horizon:g} s.")
         figures["figures"] = _plot(out, summary, cfg.speeds_kmh)
         record = jsonable({**figures, "run": str(run) if run else None, "config": to_dict(cfg), "git_commit": git_commit(),
                            "versions": versions()})

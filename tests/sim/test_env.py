@@ -16,7 +16,7 @@ from gymnasium.utils.env_checker import check_env
 import sim
 from sim.actors import EgoSpec, PedestrianSpec
 from sim.env import ENV_ID, EnvConfig, RadarEnv, RewardConfig, advance, step_reward
-from sim.route import SpeedProfile
+from sim.route import Route, SpeedProfile
 from sim.scenario import SamplerConfig, ScenarioSpec
 from sim.scene import builtin_scene, load_scene
 from sim.simulator import SimulationConfig
@@ -210,3 +210,29 @@ def test_vector_environments_step_like_single_ones():
         vec.close()
         assert np.array_equal(obs["radar"], np.stack(single))
         assert info["pedestrians"]["position"].shape == (2, 3, 2)
+
+
+@pytest.mark.parametrize("family", ["cross", "y_junction"])
+def test_episodes_are_drawn_from_junction_families(family):
+    env = RadarEnv(families=[family], config=FAST)
+    obs, info = env.reset(seed=5)
+    assert env.scenario.scene.name.startswith(family) and obs in env.observation_space
+    # the route leaves the junction by an arm: passing it ends the episode somewhere along the route
+    assert 0.0 < env._ep.exit_s < Route.from_waypoints(np.asarray(env.scenario.ego.waypoints), env.scenario.ego.corner_radius).total_length
+
+
+@pytest.mark.slow
+def test_stable_baselines3_checks_the_environment_and_ppo_trains_on_it():
+    pytest.importorskip("stable_baselines3", reason="the optional extra 'rl' (stable-baselines3)")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = RadarEnv(config=EnvConfig(simulation=FAST.simulation, max_points=64))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # its advice on the asymmetric action range and the unbounded columns
+        sb3_check_env(env)
+    model = PPO("MultiInputPolicy", env, n_steps=512, batch_size=128, n_epochs=2, seed=0, device="cpu")
+    model.learn(total_timesteps=2048)
+    assert model.num_timesteps >= 2048
+    action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
+    assert action in env.action_space
