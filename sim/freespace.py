@@ -30,7 +30,7 @@ from .layout import RoadArm
 from .raytrace import is_nlos
 from .scene import Scene
 
-__all__ = ["FreeSpace", "Lane", "ego_footprint", "CLEARANCE", "HEAD_HEIGHT"]
+__all__ = ["FreeSpace", "Lane", "ego_footprint", "touches", "CLEARANCE", "HEAD_HEIGHT"]
 
 #: Objects reaching below this height (m) are solids to a walking pedestrian.
 HEAD_HEIGHT = 2.0
@@ -55,6 +55,14 @@ def ego_footprint(pose: np.ndarray, length: float, width: float, front: float) -
     c, s = np.cos(pose[..., 2])[..., None], np.sin(pose[..., 2])[..., None]
     x, y = local[:, 0], local[:, 1]
     return np.stack([pose[..., :1] + c * x - s * y, pose[..., 1:2] + s * x + c * y], -1)
+
+
+def touches(polygons: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
+    """Whether discs of ``radius`` (m) at ``points`` (..., 2) touch the ``polygons`` (..., k, 2)
+    (closer than ``radius``, or inside), broadcast against each other: a pedestrian's body against
+    the ego car's footprint (:func:`ego_footprint`)."""
+    polys = shapely.polygons(np.asarray(polygons, dtype=np.float64))
+    return shapely.distance(polys, shapely.points(np.asarray(points, dtype=np.float64))) < radius
 
 
 @dataclass(frozen=True)

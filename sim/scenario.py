@@ -532,9 +532,7 @@ def check_scenario(scenario: ScenarioSpec, fs: FreeSpace, pedestrian_radius: flo
     """Why the scenario is physically impossible at some time of its duration, or None: the radar
     inside a solid, the ego off the road or into a solid, a pedestrian inside a solid, overlapping
     the ego car's footprint or another pedestrian. Pedestrians are discs of ``pedestrian_radius``."""
-    import shapely
-
-    from .freespace import ego_footprint
+    from .freespace import ego_footprint, touches
 
     times = np.arange(0.0, scenario.duration + step / 2, step)
     ego = scenario.ego
@@ -554,7 +552,7 @@ def check_scenario(scenario: ScenarioSpec, fs: FreeSpace, pedestrian_radius: flo
         bad = fs.in_solid(track, pedestrian_radius)
         if bad.any():
             return f"pedestrian {i} ({scenario.kinds[i] if i < len(scenario.kinds) else 'custom'}) is inside a solid at t = {times[np.argmax(bad)]:.2f} s"
-        near = shapely.distance(shapely.polygons(foot), shapely.points(track)) < pedestrian_radius
+        near = touches(foot, track, pedestrian_radius)
         if near.any():
             return f"pedestrian {i} overlaps the ego car at t = {times[np.argmax(near)]:.2f} s"
     if len(pos) > 1:
