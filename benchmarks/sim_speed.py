@@ -155,10 +155,13 @@ def complexity_figures(base: SceneSpec, boxes: list[int], orders: list[int], fra
     """Frame time of B1 with more and more boxes, per reflection order, as ratios to plain B1, and
     the peak memory (numpy and Python allocations) of one frame."""
     rows = []
+    # one ego and set of pedestrians for every box count (the boxes stay out of their lanes), so
+    # the ratios compare the scenes alone
+    demo = demo_scenario(base, np.random.default_rng(0), ego_speed_kmh=10.8)
     for order in orders:
         for n in boxes:
             spec = cluttered(base, n, np.random.default_rng(n)) if n else base
-            sim = Simulator(demo_scenario(spec, np.random.default_rng(0), ego_speed_kmh=10.8), SimulationConfig(max_order=order), seed=0)
+            sim = Simulator(dataclasses.replace(demo, scene=spec), SimulationConfig(max_order=order), seed=0)
             times = np.linspace(0.5, 9.5, frames)
             sim.frame(times[0], np.random.default_rng(0))
             t0 = time.perf_counter()
