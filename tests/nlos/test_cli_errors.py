@@ -204,8 +204,15 @@ def test_training_without_held_out_data_says_what_it_scored(world, tmp_path, cap
     assert record["scored_on"] == "training frames"
 
 
+def _default_sigint() -> None:
+    # an ignored SIGINT is inherited across exec: after in-process Ray or vector-env tests the
+    # test process may ignore it, and the child must take Ctrl-C as a terminal would deliver it
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _cli(*args: str, **kw) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "nlos", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen([sys.executable, "-m", "nlos", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint, **kw)
 
 
 def _wait_for(predicate, seconds: float) -> None:
