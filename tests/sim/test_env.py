@@ -223,7 +223,6 @@ def test_episodes_are_drawn_from_junction_families(family):
 
 @pytest.mark.slow
 def test_stable_baselines3_checks_the_environment_and_ppo_trains_on_it():
-    pytest.importorskip("stable_baselines3", reason="the optional extra 'rl' (stable-baselines3)")
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
