@@ -10,10 +10,10 @@ and the checks: nothing else re-derives lanes or footprints from layout fields.
 * **road**: the arms between their wall faces (continued past the scene's end as open road),
   minus the solids: where the ego may be (the low curbs of the testbed's sidewalks are driven
   over);
-* **walkable**: the same area: pedestrians walk on the sidewalks and cross or walk along the
-  roads, never through a solid.
+* **walkable**: anywhere clear of the solids (:meth:`FreeSpace.in_solid` with the body's
+  radius): pedestrians walk on the sidewalks and cross or walk along the roads.
 
-World frame, metres. Shapely is imported here only, so ``import sim`` stays light.
+World frame, metres. Importing this module loads shapely; ``import sim`` does not.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Polygon
+from shapely.geometry import Polygon
 
 from .geometry import cross2
 from .layout import RoadArm
@@ -87,7 +87,6 @@ class FreeSpace:
         self._solids_union = shapely.union_all(self.solids) if self.solids else Polygon()
         rects = [self._arm_polygon(a, a.width, ROAD_BEYOND) for a in self.arms]
         self.road = shapely.union_all(rects).difference(self._solids_union) if rects else Polygon()
-        self.walkable = self.road
         shapely.prepare(self._solids_union)
         shapely.prepare(self.road)
 
@@ -209,11 +208,6 @@ class FreeSpace:
     def hits_solid(self, polygons: np.ndarray) -> np.ndarray:
         """(n,) whether polygons (n, k, 2) overlap a solid."""
         return shapely.intersects(self._solids_union, shapely.polygons(np.asarray(polygons, dtype=np.float64)))
-
-    def walkable_at(self, points: np.ndarray, radius: float) -> np.ndarray:
-        """(n,) whether a pedestrian of ``radius`` (m) may stand at points (n, 2): clear of the
-        solids (anywhere around the roads, sidewalks included)."""
-        return ~self.in_solid(points, radius)
 
     def nlos(self, radar_xy: np.ndarray, points: np.ndarray) -> np.ndarray:
         """(n,) the paper's NLOS rule on the scene's reflectors: the straight line from the
