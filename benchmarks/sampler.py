@@ -25,7 +25,7 @@ from sim.scene import load_scenes  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 
 
-def measure(name: str, scenes_for, n: int, cfg: SamplerConfig) -> dict:
+def measure(scenes_for, n: int, cfg: SamplerConfig) -> dict:
     """Sample ``n`` scenarios from ``scenes_for(i)``; attempts, rejections by reason, speed."""
     reasons: Counter = Counter()
     failed = 0
@@ -50,10 +50,10 @@ def main() -> None:
     args = parser.parse_args()
     cfg = SamplerConfig()
     testbeds = load_scenes()
-    figures = {"testbeds": measure("testbeds", lambda i: testbeds, args.scenarios, cfg)}
+    figures = {"testbeds": measure(lambda i: testbeds, args.scenarios, cfg)}
     for family in BUILTIN_FAMILIES:
         f = builtin_family(family)
-        figures[family] = measure(family, lambda i, f=f, family=family: {family: sample_member(f, np.random.default_rng([9, i]))[0]},
+        figures[family] = measure(lambda i, f=f, family=family: {family: sample_member(f, np.random.default_rng([9, i]))[0]},
                                   args.scenarios, cfg)
     for name, r in figures.items():
         print(f"{name:<12} rejection {100 * r['rejection_rate']:5.1f} % of {r['attempts']} attempts, gave up {r['gave_up']}, "
