@@ -185,6 +185,21 @@ def read_scenario(path: str | Path, check: bool = True) -> ScenarioFile:
         raise DatasetError(f"{path}: file not found")
     try:
         npz = np.load(path, allow_pickle=False)
+    except _READ_ERRORS as exc:
+        raise DatasetError(f"{path}: not a readable scenario file (truncated or corrupt): {exc}") from None
+    try:
+        f = ScenarioFile(path, _read_meta(path, npz), npz)
+        if check:
+            _validate(f)
+    except BaseException:
+        # every refusal closes the file: a caller that gets an error holds no handle to it
+        npz.close()
+        raise
+    return f
+
+
+def _read_meta(path: Path, npz) -> dict:
+    try:
         meta = json.loads(str(npz["meta"][()]))
     except (*_READ_ERRORS, KeyError) as exc:
         raise DatasetError(f"{path}: not a readable scenario file (truncated or corrupt): {exc}") from None
@@ -196,10 +211,7 @@ def read_scenario(path: str | Path, check: bool = True) -> ScenarioFile:
         raise DatasetError(
             f"{path}: field 'meta.version': this reader knows schema version {VERSION}, got {meta.get('version')!r}"
         )
-    f = ScenarioFile(path, meta, npz)
-    if check:
-        _validate(f)
-    return f
+    return meta
 
 
 def _validate(f: ScenarioFile) -> None:

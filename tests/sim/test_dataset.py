@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import struct
 import subprocess
 import sys
+import warnings
 import zipfile
 from contextlib import contextmanager
 
@@ -321,6 +323,19 @@ def test_meta_that_is_not_a_json_object(tmp_path):
     np.savez(path, meta=np.array(json.dumps([1, 2])), **arrays)
     with raises_naming(path, "meta"):
         read_scenario(path)
+
+
+def test_a_refused_file_is_closed(tmp_path):
+    """Regression: every refusal after np.load left the zip open until the collector found it."""
+    _, arrays = minimal()
+    path = tmp_path / "listmeta.npz"
+    np.savez(path, meta=np.array(json.dumps([1, 2])), **arrays)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(DatasetError):
+            read_scenario(path)
+        gc.collect()
+    assert not [w for w in caught if issubclass(w.category, ResourceWarning)]
 
 
 def test_missing_required_field(tmp_path):

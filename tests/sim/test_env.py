@@ -68,8 +68,10 @@ def test_check_env_passes():
         warnings.simplefilter("always")
         check_env(env.unwrapped)
     # the only complaints allowed: the asymmetric action range and the unbounded RCS, SNR and odometry
+    # (a ResourceWarning here comes from the collector finalising another test's object, not the checker)
     allowed = ("symmetric and normalized", "infinity")
-    assert all(any(a in str(w.message) for a in allowed) for w in caught), [str(w.message) for w in caught]
+    complaints = [str(w.message) for w in caught if not issubclass(w.category, ResourceWarning)]
+    assert all(any(a in c for a in allowed) for c in complaints), complaints
 
 
 def test_import_registers_the_environment_without_loading_it():
