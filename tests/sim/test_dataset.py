@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import gc
 import json
 import os
 import struct
 import subprocess
 import sys
-import warnings
 import zipfile
 from contextlib import contextmanager
 
@@ -325,17 +323,22 @@ def test_meta_that_is_not_a_json_object(tmp_path):
         read_scenario(path)
 
 
+def _open_paths() -> set[str]:
+    fds = "/proc/self/fd"
+    return {os.path.realpath(os.path.join(fds, fd)) for fd in os.listdir(fds) if os.path.exists(os.path.join(fds, fd))}
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="needs Linux /proc to list open files")
 def test_a_refused_file_is_closed(tmp_path):
-    """Regression: every refusal after np.load left the zip open until the collector found it."""
+    """Regression: every refusal after np.load left the zip open until the collector found it (a
+    ResourceWarning at some later, unrelated place). The exception is kept alive, and with it the
+    reader's frame, so only an explicit close frees the handle."""
     _, arrays = minimal()
     path = tmp_path / "listmeta.npz"
     np.savez(path, meta=np.array(json.dumps([1, 2])), **arrays)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        with pytest.raises(DatasetError):
-            read_scenario(path)
-        gc.collect()
-    assert not [w for w in caught if issubclass(w.category, ResourceWarning)]
+    with pytest.raises(DatasetError) as refused:
+        read_scenario(path)
+    assert refused.value is not None and str(path.resolve()) not in _open_paths()
 
 
 def test_missing_required_field(tmp_path):
