@@ -98,9 +98,13 @@ class RadarConfig(Schema):
     doppler_window: str = spec("hann", choices=tuple(WINDOWS))
     range_spread: bool = True
     doppler_spread: bool = False
-    cfar_ratio_db: float = spec(0.0, min=0.0, max=60.0)
+    # the smallest-of CFAR (TI's CFAR-CASO) at 2 dB: walls extended in range mask their own inner
+    # cells where the returns share one Doppler bin (a parked radar), which sets the ego-static
+    # clutter ratio against the ego-dynamic one as in the real data (README, calibration); 0: off
+    cfar_ratio_db: float = spec(2.0, min=0.0, max=60.0)
     cfar_guard: int = spec(2, min=0, max=64)
     cfar_train: int = spec(8, min=1, max=256)
+    cfar_mode: str = spec("so", choices=("ca", "so", "go"))
     range_noise: float = spec(0.5, min=0.0, max=10.0)
     angle_noise: float = spec(0.5, min=0.0, max=10.0)
     doppler_noise: float = spec(0.5, min=0.0, max=10.0)
@@ -210,19 +214,25 @@ def _spread(x: np.ndarray, window: str | None, strong: np.ndarray) -> tuple[np.n
 
 
 def _cfar(rd: np.ndarray, power: np.ndarray, nd: int, config: "RadarConfig") -> np.ndarray:
-    """Cell-averaging CFAR along range: a cell (one per angle cell, ``rd`` its range-Doppler key)
-    passes when its range-Doppler cell's power exceeds ``cfar_ratio`` times the noise floor (1)
-    plus the mean power of the training cells around it in range, guard cells excluded."""
+    """CFAR along range: a cell (one per angle cell, ``rd`` its range-Doppler key) passes when its
+    range-Doppler cell's power exceeds ``cfar_ratio`` times the noise floor (1) plus the mean power
+    of the training cells around it in range, guard cells excluded: both sides averaged (``ca``),
+    or the smaller (``so``) or larger (``go``) of the two sides' means, as TI's CFAR-CASO/CAGO."""
     keys, inv = np.unique(rd, return_inverse=True)
     rd_power = np.bincount(inv, weights=power)
     offsets = np.arange(config.cfar_guard + 1, config.cfar_guard + config.cfar_train + 1)
-    train = np.zeros(len(keys))
-    for o in np.concatenate([-offsets, offsets]):
-        probe = keys + o * nd  # the same Doppler bin, o range bins away
-        i = np.clip(np.searchsorted(keys, probe), 0, len(keys) - 1)
-        train += np.where(keys[i] == probe, rd_power[i], 0.0)
-    noise = 1.0 + train / (2 * config.cfar_train)
-    return (rd_power >= 10 ** (config.cfar_ratio_db / 10) * noise)[inv]
+
+    def side(sign: int) -> np.ndarray:
+        total = np.zeros(len(keys))
+        for o in sign * offsets:
+            probe = keys + o * nd  # the same Doppler bin, o range bins away
+            i = np.clip(np.searchsorted(keys, probe), 0, len(keys) - 1)
+            total += np.where(keys[i] == probe, rd_power[i], 0.0)
+        return total / config.cfar_train
+
+    lead, lag = side(-1), side(1)
+    train = {"ca": (lead + lag) / 2, "so": np.minimum(lead, lag), "go": np.maximum(lead, lag)}[config.cfar_mode]
+    return (rd_power >= 10 ** (config.cfar_ratio_db / 10) * (1.0 + train))[inv]
 
 
 def _fold(v: np.ndarray, vmax: float) -> np.ndarray:

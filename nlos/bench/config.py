@@ -32,7 +32,9 @@ class BenchConfig(Schema):
     detection) from the first frame with this many 1st-bounce points; ``figure_frames``: Fig. 4
     pictures per ego condition; ``ood_scenarios``: held-out scenarios of each of ``ood_families``
     (alternately ego-static and ego-dynamic) the model trained on B1/B2 is scored on, out of
-    its training distribution (0: none).
+    its training distribution (0: none); ``closed_loop_scenarios``: seeded scenarios per ego speed
+    of ``closed_loop_speeds_kmh`` that every AEB policy of :mod:`nlos.closedloop` drives with the
+    trained fusion model in the loop (0: none).
     """
 
     scenarios: int | None = spec(16, min=1, max=100_000)
@@ -54,6 +56,8 @@ class BenchConfig(Schema):
     figure_frames: int = spec(2, min=0, max=100)
     ood_families: tuple[str, ...] = FAMILIES
     ood_scenarios: int = spec(2, min=0, max=10_000)
+    closed_loop_speeds_kmh: tuple[float, ...] = spec((20.0, 40.0), min=1.0, max=130.0, min_length=1)
+    closed_loop_scenarios: int = spec(1, min=0, max=10_000)
 
     def _check(self) -> None:
         radar = self.generation.simulation.radar
@@ -79,6 +83,8 @@ FULL_BENCH = BenchConfig(
     ablation_frame_stride=8,
     ablation_model=QUICK,
     ood_scenarios=8,
+    closed_loop_speeds_kmh=(10.0, 20.0, 30.0, 40.0, 50.0),
+    closed_loop_scenarios=3,
 )
 
 

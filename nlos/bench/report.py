@@ -225,13 +225,16 @@ def _ood_table(out: Path, ood: dict[str, Localization], cfg: BenchConfig) -> str
 
 
 def write_tables(out: Path, cfg: BenchConfig, points: dict, loc: Localization, ablations: dict, quality: dict,
-                 ood: dict[str, Localization]) -> str:
-    """Every table of the paper's evaluation into ``out``; returns them as one Markdown text."""
+                 ood: dict[str, Localization], closed_loop: dict | None = None) -> str:
+    """Every table of the paper's evaluation into ``out``; returns them as one Markdown text.
+    ``closed_loop``: given when :func:`nlos.closedloop.run_closed_loop` wrote its table into ``out``."""
     md = [_points_table(out, points), _reflector_table(out, loc), _system_table(out, loc),
           _localization_table(out, loc, cfg), _pcd_table(out, quality), *_ablation_tables(out, ablations),
           _fixed_geometry_table(out, loc)]
     if ood:
         md.append(_ood_table(out, ood, cfg))
+    if closed_loop is not None:
+        md.append((out / "closed_loop.md").read_text())
     text = "\n".join(md)
     (out / "tables.md").write_text(text)
     return text
@@ -248,7 +251,7 @@ def _command() -> str:
 
 
 def summary(cfg: BenchConfig, data: Path, points: dict, fusion: dict, loc: Localization, ablations: dict, quality: dict,
-            figures: list[str], stages: dict, ood: dict[str, Localization]) -> dict:
+            figures: list[str], stages: dict, ood: dict[str, Localization], closed_loop: dict | None = None) -> dict:
     """Every figure of the run with the command, configuration, code commit and package versions."""
     rt = loc.runtime_ms
     total = rt["learning"] + rt["tracing"]
@@ -277,9 +280,10 @@ def summary(cfg: BenchConfig, data: Path, points: dict, fusion: dict, loc: Local
         "fixed_geometry": scores("fixed_geometry"),
         "out_of_distribution": {family: {e: {k: o.scores["proposed"][e][k] for k in _LOCALIZATION_KEYS} for e in EGO_KINDS}
                                 for family, o in ood.items()},
+        "closed_loop": {k: v for k, v in (closed_loop or {}).items() if k != "figures"},
         "ablations": ablations,
         "pcd_quality": quality,
         "model": fusion,
         "stages_s": stages,
-        "figures": figures,
+        "figures": figures + list((closed_loop or {}).get("figures", [])),
     })

@@ -19,6 +19,7 @@ from sim.scenario import EGO_KINDS, PlannedScenario, split_plan
 from sim.scene import load_scenes
 from sim.stats import realism_report
 
+from ..closedloop import ClosedLoopConfig, run_closed_loop
 from ..datasets import open_dataset
 from ..train import HELD_OUT, TrainConfig, ablation_configs
 from .config import BenchConfig
@@ -41,6 +42,7 @@ _RUN_S = 10.0
 _TRAIN_S = {("fusion", "quick"): 0.025, ("fusion", "default"): 0.2, ("pointnet2", "quick"): 0.035,
             ("pointnet2", "default"): 0.035, ("point_transformer", "quick"): 0.035, ("point_transformer", "default"): 0.035}
 _LOCALIZE_S = 0.1
+_EPISODE_S = 15.0  # one closed-loop episode of one policy, the model in the loop for two of the four
 
 
 def training_runs(cfg: BenchConfig) -> dict[str, TrainConfig]:
@@ -103,7 +105,8 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
     minutes = estimate_minutes(cfg, frames_per * len(plan), held_frames, frames_per * max(0, len(plan) - existing), ood_frames)
     log(f"nlos bench: {len(plan)} scenarios ({sum(p.split in HELD_OUT for p in plan)} held out) -> {len(runs)} trainings "
         f"(the fusion model, 2 learned baselines, {len(runs) - 3} ablations) -> localization with the tracer and 3 other "
-        f"localizers{f' -> {cfg.ood_scenarios} scenarios of each of {len(cfg.ood_families)} junction families' if ood_frames else ''} -> "
+        f"localizers{f' -> {cfg.ood_scenarios} scenarios of each of {len(cfg.ood_families)} junction families' if ood_frames else ''}"
+        f"{f' -> closed loop: {cfg.closed_loop_scenarios} scenarios at each of {len(cfg.closed_loop_speeds_kmh)} speeds' if cfg.closed_loop_scenarios else ''} -> "
         f"tables; roughly {minutes:.0f} min on a quiet 2-core machine{' (less with --reuse)' if reuse else ''}. "
         f"Data: {data}; runs: {out / 'runs'}; results: {out}")
 
@@ -150,10 +153,21 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
             state["ood"][name] = localize(fitted["proposed"].model, fitted["proposed"].config, open_dataset(where), cfg,
                                           lambda it, total, desc: wrap(it, total=total, desc=f"{name} {desc}"))
 
+    def closed_loop() -> None:
+        # the bench's own simulation, camera, sampler, tracer and scoring, so that the loop sees what
+        # the tables score; every hidden pedestrian crosses (a conflict with the ego)
+        env = dataclasses.replace(ClosedLoopConfig().env, simulation=cfg.generation.simulation, camera=cfg.generation.camera,
+                                  sampler=dataclasses.replace(cfg.generation.sampler, crossing_share=1.0))
+        loop = ClosedLoopConfig(speeds_kmh=cfg.closed_loop_speeds_kmh, scenarios=cfg.closed_loop_scenarios, seed=cfg.seed,
+                                gate=cfg.gate, min_points=cfg.min_points, tracer=cfg.tracer, env=env)
+        state["closed_loop"] = run_closed_loop(out / "runs" / "proposed", out, loop, progress=wrap)
+
     steps = [("generate", timed("generate_s", make_data)), *((name, fit(name, tcfg)) for name, tcfg in runs.items()),
              ("localize", timed("localize_s", run_localization))]
     if cfg.ood_scenarios and cfg.ood_families:
         steps.append(("ood", timed("ood_s", out_of_distribution)))
+    if cfg.closed_loop_scenarios:
+        steps.append(("closed_loop", timed("closed_loop_s", closed_loop)))
     for _, step in wrap(steps, total=len(steps), desc="bench (stages)"):
         step()
 
@@ -167,9 +181,9 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
     points = {name: fitted[name].held_out for name in ("proposed", "pointnet2", "point_transformer")}
     ablations = {name.removeprefix("ablation_"): f.held_out for name, f in fitted.items() if name.startswith("ablation_")}
     quality = realism_report(seq.recording() for seq in state["sequences"])
-    write_tables(out, cfg, points, loc, ablations, quality, state.get("ood", {}))
+    write_tables(out, cfg, points, loc, ablations, quality, state.get("ood", {}), state.get("closed_loop"))
     stages["total_s"] = time.perf_counter() - t_start
     result = summary(cfg, data, points, {"params": proposed.params, "macs_per_frame": proposed.macs_per_frame},
-                     loc, ablations, quality, figures, stages, state.get("ood", {}))
+                     loc, ablations, quality, figures, stages, state.get("ood", {}), state.get("closed_loop"))
     (out / "summary.json").write_text(json.dumps(result, indent=1) + "\n")
     return result

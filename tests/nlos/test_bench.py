@@ -19,7 +19,8 @@ from sim.generate import GenerationConfig
 from sim.scenario import SamplerConfig
 
 TABLES = ("table2_points", "table3_reflectors", "table4_system", "table5_localization", "supp_table3_pcd",
-          "supp_table4_ablation", "supp_table6_qkv", "supp_table7_fixed_geometry", "table5_ood")
+          "supp_table4_ablation", "supp_table6_qkv", "supp_table7_fixed_geometry", "table5_ood",
+          "closed_loop")
 
 
 @pytest.mark.slow
@@ -33,7 +34,7 @@ def test_bench_writes_every_table_summary_and_figure(tiny_dataset, tmp_path):
     # the fixture's generation settings, so the dataset is reused rather than regenerated
     generation = dataclasses.replace(GenerationConfig(), sampler=SamplerConfig(duration=1.0), camera=CameraConfig(width=64, height=32))
     cfg = BenchConfig(scenarios=4, held_out_layouts=(), seed=3, workers=1, generation=generation, train=tiny_train, baseline_epochs=1,
-                      ood_families=("cross", "y_junction"), ood_scenarios=2,
+                      ood_families=("cross", "y_junction"), ood_scenarios=2, closed_loop_speeds_kmh=(20.0,), closed_loop_scenarios=1,
                       baseline_frame_stride=4, ablation_epochs=1, ablation_frame_stride=8, figure_frames=1)
     summary = run_bench(tmp_path / "out", cfg, data=tiny_dataset, log=lambda *a: None)
     out = tmp_path / "out"
@@ -53,6 +54,9 @@ def test_bench_writes_every_table_summary_and_figure(tiny_dataset, tmp_path):
     assert "early_detection_s" in s and "command" in s and s["config"]["seed"] == 3
     assert set(s["out_of_distribution"]) == {"cross", "y_junction"} and s["git_commit"] and "numpy" in s["versions"]
     assert "interrupted" not in s and (out / "data_ood" / "cross" / "manifest.json").exists()
+    for policy in ("no_aeb", "los_only", "nlos_aware", "oracle"):
+        assert set(s["closed_loop"][policy]["collision_rate"]) == {"20"}
+    assert "### Closed loop" in (out / "tables.md").read_text()
     assert set(s["ablations"]) == {"proposed", "no_camera", "no_aux_loss", "qkv_ccr", "qkv_crc", "qkv_crr", "qkv_rcc",
                                    "qkv_rcr", "qkv_rrc", "qkv_rrr"}
     for fig in s["figures"]:

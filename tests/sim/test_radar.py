@@ -14,8 +14,9 @@ from sim.raytrace import Kind, Returns
 
 
 def quiet(**kw) -> RadarConfig:
-    """The default radar without false alarms, each return in its own range bin only."""
+    """The default radar without false alarms and CFAR, each return in its own range bin only."""
     kw.setdefault("clutter", ClutterConfig(false_alarms=0.0))
+    kw.setdefault("cfar_ratio_db", 0.0)
     kw.setdefault("range_spread", False)
     return RadarConfig(**kw)
 
@@ -189,8 +190,27 @@ def test_strong_returns_light_the_range_window_main_lobe():
         assert np.all(np.abs(ranges - r) < (expected // 2 + 0.2) * cfg.range_resolution)
 
 
+@pytest.mark.parametrize("mode, edge_cells", [("ca", 0), ("go", 0), ("so", 2)])
+def test_cfar_modes_at_the_ends_of_an_extended_wall(mode, edge_cells):
+    cfg = quiet(cfar_ratio_db=6.0, cfar_guard=1, cfar_train=4, cfar_mode=mode,
+                clutter=ClutterConfig(false_alarms=0.0, surface_dof=10**6, pedestrian_dof=10**6))
+    dr = cfg.range_resolution
+    bins = 100 + np.arange(40)
+    r = np.concatenate([(bins + 0.5) * dr, [(200 + 0.5) * dr]])
+    rcs = 100.0 * r**4 / cfg.snr_constant  # every cell at 20 dB
+    det = run(returns(r, np.zeros(len(r)), rcs=rcs, label=[Label.FIRST_SURFACE] * 40 + [Label.FIRST]), cfg)
+    # a wall cell needs 4 x (1 + side mean) <= 100, so a side holding any wall cell masks it; only
+    # the smallest-of rule looks at one side alone: the two cells at each end whose outer training
+    # cells (2 to 5 bins out) are all off the wall pass
+    kept = np.sort(np.round(np.hypot(det.points[:, 0], det.points[:, 1])[det.label == Label.FIRST_SURFACE] / dr - 0.5))
+    expected = np.concatenate([bins[:edge_cells], bins[40 - edge_cells:]]) if edge_cells else np.zeros(0)
+    assert kept.tolist() == expected.tolist()
+    assert np.sum(det.label == Label.FIRST) == 1
+
+
 def test_cell_averaging_cfar_masks_extended_clutter_but_not_an_isolated_target():
-    cfg = quiet(cfar_ratio_db=6.0, cfar_guard=1, cfar_train=4, clutter=ClutterConfig(false_alarms=0.0, surface_dof=10**6, pedestrian_dof=10**6))
+    cfg = quiet(cfar_ratio_db=6.0, cfar_mode="ca", cfar_guard=1, cfar_train=4,
+                clutter=ClutterConfig(false_alarms=0.0, surface_dof=10**6, pedestrian_dof=10**6))
     dr = cfg.range_resolution
     # a uniform wall filling 40 consecutive range bins, all at 20 dB, and a 20 dB target alone
     wall_r = (100 + np.arange(40) + 0.5) * dr
