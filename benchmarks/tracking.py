@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -155,7 +156,9 @@ def main() -> None:
     parser.add_argument("--name", default="tracking", help="results file benchmarks/results/NAME.json")
     parser.add_argument("--frames", type=Path, help="cache of the localized frames (.npz): written after localizing, read "
                         "instead of localizing when made from the same data, run and localizer settings")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
     args = parser.parse_args()
+    torch.set_num_threads(args.threads)
     bench = load_bench_config(args.bench)
     tracker_cfg = load_over(TrackerConfig, TrackerConfig(), args.tracker)
     model, train_cfg, meta = load_run(args.run)

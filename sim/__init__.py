@@ -25,6 +25,9 @@ module, ``generate``, is not re-exported: ``import sim.generate`` would shadow i
 
 from __future__ import annotations
 
+import importlib.util
+import sys
+
 from .lazy import lazy_exports
 
 __version__ = "0.1.0"
@@ -58,4 +61,39 @@ def _register_env() -> None:
         register(id="nlos_radar/TJunction-v0", entry_point="sim.env:RadarEnv")
 
 
-_register_env()
+class _ThenRegister:
+    """gymnasium's own loader, followed by the registration."""
+
+    def __init__(self, inner):
+        self._inner = inner
+
+    def create_module(self, spec):
+        return self._inner.create_module(spec)
+
+    def exec_module(self, module) -> None:
+        self._inner.exec_module(module)
+        _register_env()
+
+    def __getattr__(self, name: str):  # resource readers and the like: the real loader's
+        return getattr(self._inner, name)
+
+
+class _OnGymnasiumImport:
+    """Registers the environment the moment gymnasium is first imported, so that ``import sim``
+    does not pay for gymnasium (about 0.2 s) in commands that never make an environment. (Plain
+    classes: the finder and loader protocols need no base class, and importlib.abc is slow to import.)"""
+
+    def find_spec(self, name, path, target=None):
+        if name != "gymnasium":
+            return None
+        sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(name)
+        if spec is not None and spec.loader is not None:
+            spec.loader = _ThenRegister(spec.loader)
+        return spec
+
+
+if "gymnasium" in sys.modules:
+    _register_env()
+elif not any(isinstance(f, _OnGymnasiumImport) for f in sys.meta_path):
+    sys.meta_path.insert(0, _OnGymnasiumImport())

@@ -75,10 +75,13 @@ def test_check_env_passes():
 
 
 def test_import_registers_the_environment_without_loading_it():
-    code = (f"import sys, sim, gymnasium; print({ENV_ID!r} in gymnasium.registry, 'sim.env' in sys.modules, "
-            "'trimesh' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
-    assert out == ["True", "False", "False"]
+    probe = f"print({ENV_ID!r} in gymnasium.registry, 'sim.env' in sys.modules, 'trimesh' in sys.modules)"
+    for first in ("import sys, sim, gymnasium", "import sys, gymnasium, sim"):  # either import order registers
+        out = subprocess.run([sys.executable, "-c", f"{first}; {probe}"], capture_output=True, text=True, check=True).stdout.split()
+        assert out == ["True", "False", "False"], first
+    # until gymnasium is imported, sim does not load it
+    code = "import sys, sim; print('gymnasium' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split() == ["False"]
     assert isinstance(gym.make(ENV_ID).unwrapped, sim.RadarEnv)
 
 
