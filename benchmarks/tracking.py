@@ -5,7 +5,7 @@ for example after ``nlos generate --out /tmp/d --scenarios 16 --seed 0`` and ``n
 /tmp/d --out /tmp/run --quick``. Every held-out frame is localized as the benchmark does
 (:func:`nlos.bench.localize.localized_frames`: the model, then the physics-guided tracer); per
 scenario one :class:`nlos.tracking.Tracker` runs over the estimates in the odometry frame, and its
-confirmed tracks, moved back into each frame's radar frame with the same odometry pose, are scored
+reported tracks (the confirmed ones and the tentative ones updated in that frame), moved back into each frame's radar frame with the same odometry pose, are scored
 exactly like the raw estimates (:class:`nlos.metrics.LocalizationScore`: same gate, same evaluable
 pedestrians) and for identity (:class:`nlos.metrics.TrackScore`). Writes
 ``benchmarks/results/tracking.json``: frame-level and tracked recall, error and false positives,
@@ -97,7 +97,7 @@ def load_frames(path: Path, key: str) -> list[Frame] | None:
 
 def evaluate(frames: list[Frame], sequences, gate: float, tracker_cfg: TrackerConfig) -> dict:
     """Frame-level and tracked scores per ego condition: one tracker per sequence, fed its frames
-    in order; its confirmed tracks are what it reports."""
+    in order; what it reports (:attr:`nlos.tracking.TrackFrame.reported`) is scored."""
     frame = {e: LocalizationScore(gate) for e in EGO_KINDS}
     tracked = {e: LocalizationScore(gate) for e in EGO_KINDS}
     identity = {e: TrackScore(gate) for e in EGO_KINDS}
@@ -113,7 +113,7 @@ def evaluate(frames: list[Frame], sequences, gate: float, tracker_cfg: TrackerCo
         t0 = time.perf_counter()
         tracks = tracker.step(float(seq.time[f.k]), pose, f.position, f.source)
         step_s.append(time.perf_counter() - t0)
-        shown = tracks.confirmed
+        shown = tracks.reported
         local = to_local(tracks.position[shown], pose[:2], pose[2])  # back into this frame's radar frame
         ids = [(seq.name, p) for p in range(len(f.truth))]
         frame[seq.ego].add(f.position, f.truth, f.nlos, f.observed, ids=ids, group=seq.name)

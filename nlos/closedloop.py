@@ -15,7 +15,7 @@ The ego's side is the same for all: the odometry readings of the observation, de
 the start pose (the data pipeline's odometry frame), give the distance along the known route and
 the radar pose; the planned trajectory is the rest of the route at the current speed. The time to
 collision (:func:`nlos.tracking.time_to_collision`) of every perceived pedestrian (a track: the
-confirmed ones, at their filtered velocity) gives a *warning* when it falls under
+reported ones, at their filtered velocity) gives a *warning* when it falls under
 ``warning_ttc``; the AEB brakes at the environment's full deceleration from when it falls under
 the time the car needs to stop plus ``brake_margin`` until it is back above ``warning_ttc`` (or
 the car stands), and the driver drives otherwise.
@@ -268,7 +268,7 @@ def run_episode(env: RadarEnv, seed: int, policy: str, cfg: ClosedLoopConfig, lo
             keep = est.source == SOURCE_DIRECT if policy == "los_only" else np.ones(len(est), dtype=bool)
             pose = odo.radar_pose
             tracks = tracker.step(now, pose, est.position[keep], est.source[keep])
-            shown = tracks.confirmed
+            shown = tracks.reported
             seen, seen_v = tracks.position[shown], tracks.velocity[shown]
             if scores is not None:
                 rp = info["radar_pose"]

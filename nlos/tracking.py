@@ -56,7 +56,7 @@ class TrackerConfig(Schema):
 
     acceleration_psd: float = spec(0.5, gt=0.0, max=100.0)
     sigma_direct: float = spec(0.35, gt=0.0, max=10.0)
-    sigma_mirrored: float = spec(0.8, gt=0.0, max=10.0)
+    sigma_mirrored: float = spec(0.6, gt=0.0, max=10.0)
     initial_speed_sd: float = spec(1.5, gt=0.0, max=50.0)
     gate_probability: float = spec(0.99, gt=0.0, lt=1.0)
     confirm_hits: int = spec(2, min=1, max=100)
@@ -118,7 +118,8 @@ class TrackFrame:
     ``state``: (n, 4) ``[x, y, vx, vy]`` (m, m/s); ``covariance``: (n, 4, 4); ``ids``: (n,);
     ``confirmed``: (n,); ``source``: (n,) the source of each track's last update (tracer codes);
     ``updated``: (n,) whether an estimate updated it in this frame; ``misses``: (n,) consecutive
-    frames without one.
+    frames without one. What the tracker reports (:attr:`reported`): the confirmed tracks, coasting
+    or not, and the tentative ones an estimate updated in this frame.
     """
 
     time: float
@@ -132,6 +133,14 @@ class TrackFrame:
 
     def __len__(self) -> int:
         return len(self.ids)
+
+    @property
+    def reported(self) -> np.ndarray:
+        """(n,) the tracks the tracker reports in this frame. A tentative track updated now stands on
+        this frame's estimate, as the raw estimates would; confirmation decides whether a track
+        may coast through frames without one (false alarms do not), so tracking can fill the
+        gaps of the per-frame estimates without hiding the first frames of a pedestrian."""
+        return self.confirmed | self.updated
 
     @property
     def position(self) -> np.ndarray:

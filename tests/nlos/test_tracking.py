@@ -80,7 +80,7 @@ def test_a_target_seen_only_through_mirrored_estimates_is_tracked():
     n = 60
     t = np.arange(n) * DT
     truth = np.column_stack([12.0 - 0.2 * t, 6.0 - 1.2 * t])  # a hidden walker coming out of a side road
-    sigma = 0.8
+    sigma = TrackerConfig().sigma_mirrored  # mirror noise as the filter models it
     frames = [(truth[k : k + 1] + sigma * rng.standard_normal((1, 2)), np.array([SOURCE_MIRRORED])) for k in range(n)]
     out = run(Tracker(), frames)
     assert all(f.confirmed.sum() == 1 and len(f) == 1 for f in out[2:])
@@ -100,9 +100,11 @@ def test_mirrored_estimates_weigh_less_than_direct_ones():
     z = np.ones((2, 2))
     xu, pu = kalman_update(x, p, z, cfg.measurement_variance(np.array([SOURCE_DIRECT, SOURCE_MIRRORED])))
     # scalar Kalman gain 0.25 / (0.25 + r) per axis
-    assert xu[0, 0] == pytest.approx(0.25 / (0.25 + 0.35**2))
-    assert xu[1, 0] == pytest.approx(0.25 / (0.25 + 0.8**2))
-    assert pu[0, 0, 0] == pytest.approx(0.25 * 0.35**2 / (0.25 + 0.35**2))
+    sd, sm = cfg.sigma_direct, cfg.sigma_mirrored
+    assert sm > sd
+    assert xu[0, 0] == pytest.approx(0.25 / (0.25 + sd**2))
+    assert xu[1, 0] == pytest.approx(0.25 / (0.25 + sm**2))
+    assert pu[0, 0, 0] == pytest.approx(0.25 * sd**2 / (0.25 + sd**2))
     assert np.allclose(pu, pu.transpose(0, 2, 1))
 
 
@@ -131,6 +133,27 @@ def test_a_single_false_alarm_never_becomes_confirmed():
     # born at frame 4, gone once M = 2 of its first N = 3 frames are out of reach
     assert seen == [4, 5]
     assert not any(f.confirmed[f.ids == alarm_id[0]].any() for f in out)
+
+
+def test_reported_tracks_are_the_confirmed_ones_and_the_tentative_ones_updated_now():
+    # a walker seen from frame 0, then through a gap of two frames; a false alarm at frame 4 only
+    cfg = TrackerConfig()
+    walker = [np.array([[8.0 + 0.1 * k, 1.0]]) for k in range(10)]
+    alarm = np.array([[4.0, -6.0]])
+    frames = [(w, np.array([SOURCE_DIRECT])) for w in walker]
+    frames[4] = (np.concatenate([walker[4], alarm]), np.array([SOURCE_DIRECT, SOURCE_MIRRORED]))
+    frames[6] = frames[7] = (np.zeros((0, 2)), np.zeros(0, dtype=np.int64))
+    out = run(Tracker(cfg), frames)
+    reported = [to_set(f.position[f.reported]) for f in out]
+    # the walker's first frame is reported before confirmation (as the raw estimate would be) ...
+    assert not out[0].confirmed.any() and reported[0] == {(8.0, 1.0)}
+    # ... the confirmed track coasts through the gap, and the alarm shows in its own frame only
+    assert all(len(reported[k]) == 1 for k in (6, 7)) and len(reported[4]) == 2 and len(reported[5]) == 1
+    assert (4.0, -6.0) not in reported[5] and out[5].ids.size == 2  # alive, tentative, not reported
+
+
+def to_set(points: np.ndarray) -> set[tuple[float, float]]:
+    return {(round(float(x), 6), round(float(y), 6)) for x, y in points}
 
 
 def test_birth_needs_m_of_n_hits():
