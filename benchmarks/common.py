@@ -14,6 +14,9 @@ from sim.provenance import git_commit, versions
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
+#: The commit of the code a benchmark runs, read when it starts: the figures and plots it writes
+#: on the way must not mark their own run "+dirty".
+COMMIT = git_commit(ROOT)
 
 
 def best_of(fn, repeats: int) -> float:
@@ -34,7 +37,7 @@ def write_result(name: str, figures: dict, config: dict) -> Path:
         **figures,
         "config": config,
         "command": " ".join([Path(sys.executable).name, *sys.argv]),
-        "git_commit": git_commit(ROOT),
+        "git_commit": COMMIT,
         "versions": versions(),
         "machine": {"processor": platform.processor() or platform.machine()},
     }

@@ -378,6 +378,7 @@ def run_closed_loop(run: str | Path | None, out: str | Path | None, cfg: ClosedL
     figures: per policy and metric, a value per speed (km/h), plus ``tracking`` and ``steps_per_s``
     (closed-loop steps per second of each policy, perception included)."""
     wrap = progress or (lambda it, total, desc: it)
+    git_commit()  # the code this run starts on is what its record names
     needs_model = any(p in ("los_only", "nlos_aware") for p in cfg.policies)
     if needs_model and run is None:
         raise ConfigError("the los_only and nlos_aware policies need a trained run (--run)")

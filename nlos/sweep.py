@@ -164,6 +164,7 @@ def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: S
         values = [float(v) for v in values]
     out = Path(out)
     wrap = progress or (lambda it, total, desc: it)
+    git_commit()  # the code this sweep starts on is what its record names
     base = load_family(family) if str(family).endswith(".toml") else builtin_family(family)
     model, tcfg, _ = load_run(run)
     variants = [variant(param, v, base, cfg.generation) for v in values]  # every value checked before any work

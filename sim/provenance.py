@@ -5,6 +5,7 @@ Every results file (benchmark JSON, ``nlos bench``'s ``summary.json``) records t
 
 from __future__ import annotations
 
+import functools
 import platform
 import subprocess
 from importlib import metadata
@@ -19,9 +20,16 @@ PACKAGES = ("nlos-radar", "numpy", "scipy", "torch", "scikit-learn", "trimesh", 
 def git_commit(path: str | Path | None = None) -> str:
     """The commit checked out where the code lives (``path``: any file or folder in the
     checkout; default this package's), with ``+dirty`` when tracked files are modified;
-    ``"unknown"`` outside a git checkout (an installed wheel)."""
+    ``"unknown"`` outside a git checkout (an installed wheel).
+
+    Read once per process and folder: a long run that asks at its start records the code it runs,
+    not a later commit or the figures it has written on the way."""
     where = Path(path) if path is not None else Path(__file__).resolve().parent
-    where = where if where.is_dir() else where.parent
+    return _commit(where if where.is_dir() else where.parent)
+
+
+@functools.lru_cache(maxsize=None)
+def _commit(where: Path) -> str:
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=where, capture_output=True, text=True, check=True).stdout.strip()
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=where, capture_output=True,

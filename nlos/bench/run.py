@@ -14,6 +14,7 @@ from typing import Callable
 
 from sim.dataset import MANIFEST, read_manifest
 from sim.generate import check_dataset, generate
+from sim.provenance import git_commit
 from sim.families import builtin_family
 from sim.scenario import EGO_KINDS, PlannedScenario, split_plan
 from sim.scene import load_scenes
@@ -89,6 +90,7 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
     out = Path(out)
     wrap = progress or (lambda it, total, desc: it)
     t_start = time.perf_counter()
+    git_commit()  # the code this run starts on is what its summary records
     data = Path(data) if data is not None else out / "data"
     scenes = load_scenes()
     plan = split_plan(cfg.scenarios, cfg.held_out_layouts)
