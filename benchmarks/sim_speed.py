@@ -25,6 +25,7 @@ import pstats  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
+from pathlib import Path  # noqa: E402
 import time  # noqa: E402
 import tracemalloc  # noqa: E402
 
@@ -137,6 +138,19 @@ def radar_profile(sim: Simulator, times: np.ndarray) -> dict:
     return {name: round(100 * s / total, 1) for name, s in cumulative.items()}
 
 
+def self_time_profile(fn, top: int = 8) -> dict:
+    """Share (%) of ``fn()``'s time spent in the code of each of its ``top`` heaviest functions
+    (own time, callees excluded), keyed ``module:function``."""
+    profile = cProfile.Profile()
+    profile.enable()
+    fn()
+    profile.disable()
+    stats = pstats.Stats(profile).stats
+    total = sum(v[2] for v in stats.values())
+    heaviest = sorted(stats.items(), key=lambda kv: -kv[1][2])[:top]
+    return {f"{Path(file).stem}:{func}": round(100 * v[2] / total, 1) for (file, _, func), v in heaviest}
+
+
 def camera_figures(sim: Simulator, times: np.ndarray) -> dict:
     """Camera frames per second (default 320 x 160 pinhole) with three pedestrians in view."""
     config = CameraConfig()
@@ -148,7 +162,9 @@ def camera_figures(sim: Simulator, times: np.ndarray) -> dict:
     t0 = time.perf_counter()
     for pose, mesh in frames:
         camera.render(pose, mesh, lighting, look)
-    return {"camera_frames_per_s": len(frames) / (time.perf_counter() - t0), "camera_resolution": [config.width, config.height]}
+    rate = len(frames) / (time.perf_counter() - t0)
+    profile = self_time_profile(lambda: [camera.render(pose, mesh, lighting, look) for pose, mesh in frames[:20]])
+    return {"camera_frames_per_s": rate, "camera_resolution": [config.width, config.height], "camera_profile_percent": profile}
 
 
 def complexity_figures(base: SceneSpec, boxes: list[int], orders: list[int], frames: int) -> dict:
@@ -246,6 +262,22 @@ def inference_figures(threads: int, frames: int) -> dict:
         for b in batches:
             model(b)
         model_ms = 1e3 * (time.perf_counter() - t0) / len(batches)
+    # where the model's time goes: each top-level part's forward, timed by hooks
+    parts: dict[str, float] = {}
+    starts: dict[str, float] = {}
+    hooks = []
+    for name, part in model.named_children():
+        hooks.append(part.register_forward_pre_hook(lambda m, a, name=name: starts.__setitem__(name, time.perf_counter())))
+        hooks.append(part.register_forward_hook(
+            lambda m, a, o, name=name: parts.__setitem__(name, parts.get(name, 0.0) + time.perf_counter() - starts[name])))
+    with torch.no_grad():
+        t0 = time.perf_counter()
+        for b in batches:
+            model(b)
+        hooked_s = time.perf_counter() - t0
+    for h in hooks:
+        h.remove()
+    model_parts = {name: round(100 * v / hooked_s, 1) for name, v in sorted(parts.items(), key=lambda kv: -kv[1])}
     trace(*inputs[0], cfg.data.bev)
     t0 = time.perf_counter()
     for xy, labels, surface in inputs:
@@ -253,6 +285,7 @@ def inference_figures(threads: int, frames: int) -> dict:
     tracer_ms = 1e3 * (time.perf_counter() - t0) / len(inputs)
     return {
         "inference_ms_per_frame": {"model": model_ms, "tracer": tracer_ms, "total": model_ms + tracer_ms},
+        "model_profile_percent": model_parts,
         "inference": {"threads": threads, "frames": len(batches), "parameters": count_parameters(model),
                       "points_per_sample": float(np.mean([len(b["points"]) for b in batches]))},
     }
