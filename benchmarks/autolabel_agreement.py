@@ -64,7 +64,7 @@ def main() -> None:
     data = ROOT / "benchmarks" / "data" / "autolabel"
     scenes = load_scenes()
     gen = dataclasses.replace(GenerationConfig(), lidar_every=1)
-    generate(data, scenes, split_plan(args.scenarios), gen, seed=0, workers=args.workers)
+    generate(data, scenes, split_plan(args.scenarios), gen, seed=0, workers=args.workers, force=True)  # the benchmark's own
     cfg = AutolabelConfig()
     matrices = {ego: np.zeros((N_CLASSES, N_CLASSES), dtype=np.int64) for ego in ("static", "dynamic")}
     t0 = time.perf_counter()

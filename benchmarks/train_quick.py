@@ -51,10 +51,12 @@ def main() -> None:
     data = ROOT / "benchmarks" / "data" / "quick"
     run = ROOT / "benchmarks" / "runs" / "quick"
     scenes = load_scenes()
-    gen = generate(data, scenes, split_plan(args.scenarios), GenerationConfig(), seed=0, workers=args.workers)
+    # both directories are this benchmark's own: data made with another configuration and the
+    # previous run are replaced, not refused
+    gen = generate(data, scenes, split_plan(args.scenarios), GenerationConfig(), seed=0, workers=args.workers, force=True)
     print(f"data: {gen.scenarios} scenarios ({gen.generated} generated), {gen.frames} frames")
 
-    summary = train(data, run, QUICK)
+    summary = train(data, run, QUICK, force=True)
     model, cfg, _ = load_run(run)
     sequences = open_dataset(data)
     held = [s for s in sequences if s.split in HELD_OUT]
