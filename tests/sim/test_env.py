@@ -209,7 +209,9 @@ def test_vector_environments_step_like_single_ones():
         env = make()
         env.reset(seed=11 + i)
         single.append(env.step(actions[i])[0]["radar"])
-    for vec in (gym.vector.SyncVectorEnv([make, make]), gym.vector.AsyncVectorEnv([make, make])):
+    # spawned workers: Embree's thread pool does not survive a fork of a process that has used it
+    # (a forked worker can hang in its first ray query)
+    for vec in (gym.vector.SyncVectorEnv([make, make]), gym.vector.AsyncVectorEnv([make, make], context="spawn")):
         vec.reset(seed=11)
         obs, reward, term, trunc, info = vec.step(actions)
         vec.close()
