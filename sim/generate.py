@@ -439,11 +439,12 @@ def _quiet_worker() -> None:
 
 
 class _Processes:
-    """``workers`` forked processes on this machine."""
+    """``workers`` processes on this machine, started by a fork server: a plain fork of a process
+    that has already traced rays can leave a worker hanging in Embree's thread pool."""
 
     def __init__(self, workers: int):
         self.slots = workers
-        self._pool = multiprocessing.get_context("fork").Pool(workers, initializer=_quiet_worker)
+        self._pool = multiprocessing.get_context("forkserver").Pool(workers, initializer=_quiet_worker)
         # entries, or the exceptions of failed jobs, as the pool's result thread hands them over
         self._done: queue.SimpleQueue = queue.SimpleQueue()
 
