@@ -39,7 +39,7 @@ from common import RESULTS, ROOT, write_result  # noqa: E402
 
 from nlos.bench.config import QUICK_BENCH  # noqa: E402
 from nlos.bench.localize import localize  # noqa: E402
-from nlos.bench.report import jsonable  # noqa: E402
+from nlos.tables import jsonable  # noqa: E402
 from nlos.bev import BevConfig  # noqa: E402
 from nlos.checkpoint import LAST, load_checkpoint  # noqa: E402
 from nlos.datasets import Sequence, open_dataset  # noqa: E402

@@ -53,7 +53,7 @@ from sim.route import Route, SpeedProfile, Trajectory
 from sim.scenario import SamplerConfig, ScenarioSpec
 from sim.schema import ConfigError, FieldError, Schema, spec, to_dict
 
-from .bench.report import jsonable, write_table
+from .tables import jsonable, write_table
 from .data import FrameDataset, collate
 from .datasets import Sequence
 from .labels import radar_poses

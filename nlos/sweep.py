@@ -29,7 +29,7 @@ from sim.schema import ConfigError, Schema, spec, to_dict
 
 from .bench.config import BenchConfig
 from .bench.localize import localize
-from .bench.report import Interval, jsonable, write_table
+from .tables import Interval, jsonable, write_table
 from .datasets import open_dataset
 from .metrics import macro_f1_interval, point_metrics
 from .train import load_run

@@ -20,6 +20,7 @@ from sim.scenario import EGO_KINDS, PlannedScenario, split_plan
 from sim.scene import load_scenes
 from sim.stats import realism_report
 
+from ..closedloop import ClosedLoopConfig, run_closed_loop
 from ..datasets import open_dataset
 from ..train import HELD_OUT, TrainConfig, ablation_configs
 from .config import BenchConfig
@@ -155,10 +156,6 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
                                           lambda it, total, desc: wrap(it, total=total, desc=f"{name} {desc}"))
 
     def closed_loop() -> None:
-        # imported here: nlos.closedloop writes its table with .report, so importing it at the top
-        # would make `import nlos.closedloop` go through this package while it is half built
-        from ..closedloop import ClosedLoopConfig, run_closed_loop
-
         # the bench's own simulation, camera, sampler, tracer and scoring, so that the loop sees what
         # the tables score; every hidden pedestrian crosses (a conflict with the ego)
         env = dataclasses.replace(ClosedLoopConfig().env, simulation=cfg.generation.simulation, camera=cfg.generation.camera,

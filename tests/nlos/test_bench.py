@@ -113,7 +113,7 @@ def test_bench_config_rules_run_in_code_and_in_files(tmp_path):
 
 
 def test_interval_cells_are_one_markdown_cell_and_three_csv_columns(tmp_path):
-    from nlos.bench.report import Interval, write_table
+    from nlos.tables import Interval, write_table
 
     md = write_table(tmp_path, "t", "T", ["name", "error"], [["a", Interval(0.5, 0.25, 0.75)], ["b", 1.0]], "note")
     assert "| a | 0.500 [0.250, 0.750] |" in md and "| b | 1.000 |" in md

@@ -323,22 +323,20 @@ def test_meta_that_is_not_a_json_object(tmp_path):
         read_scenario(path)
 
 
-def _open_paths() -> set[str]:
-    fds = "/proc/self/fd"
-    return {os.path.realpath(os.path.join(fds, fd)) for fd in os.listdir(fds) if os.path.exists(os.path.join(fds, fd))}
-
-
-@pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="needs Linux /proc to list open files")
-def test_a_refused_file_is_closed(tmp_path):
+def test_a_refused_file_is_closed(tmp_path, monkeypatch):
     """Regression: every refusal after np.load left the zip open until the collector found it (a
     ResourceWarning at some later, unrelated place). The exception is kept alive, and with it the
     reader's frame, so only an explicit close frees the handle."""
     _, arrays = minimal()
     path = tmp_path / "listmeta.npz"
     np.savez(path, meta=np.array(json.dumps([1, 2])), **arrays)
+    opened = []
+    load = np.load
+    monkeypatch.setattr(np, "load", lambda *a, **k: opened.append(load(*a, **k)) or opened[-1])
     with pytest.raises(DatasetError) as refused:
         read_scenario(path)
-    assert refused.value is not None and str(path.resolve()) not in _open_paths()
+    assert refused.value is not None and len(opened) == 1
+    assert opened[0].fid is None  # NpzFile.close() drops its file
 
 
 def test_missing_required_field(tmp_path):
