@@ -56,7 +56,7 @@ from sim.schema import ConfigError, FieldError, Schema, spec, to_dict
 from .tables import jsonable, write_table
 from .data import FrameDataset, collate
 from .datasets import Sequence
-from .labels import radar_poses
+from .labels import radar_poses, radar_velocity
 from .metrics import LocalizationScore, TrackScore
 from .tracer import SOURCE_DIRECT, Estimates, TracerConfig, trace
 from .tracking import Footprint, Tracker, TrackerConfig, time_to_collision
@@ -154,9 +154,19 @@ class OnlineLocalizer:
         sample = self.sample(t, points, ego_pose, image)
         with torch.no_grad():
             out = self.model(collate([sample]))
-        xy = self.frames[-1][1][:, :2].astype(np.float64)
+        points = self.frames[-1][1]
         pred = out.point_logits.argmax(1).numpy()
-        return trace(xy, pred, torch.sigmoid(out.surface_logits[0]).numpy(), self.cfg.data.bev, self.tracer)
+        return trace(points[:, :2].astype(np.float64), pred, torch.sigmoid(out.surface_logits[0]).numpy(), self.cfg.data.bev,
+                     self.tracer, points[:, 2].astype(np.float64), self.radar_speed())
+
+    def radar_speed(self) -> float | None:
+        """The radar's speed (m/s) over the last two frames' odometry poses; None on a stream's
+        first frame."""
+        if len(self.frames) < 2:
+            return None
+        (t0, _, p0, _), (t1, _, p1, _) = self.frames[-2], self.frames[-1]
+        poses = radar_poses(np.stack([p0, p1]), self.mount)
+        return float(np.hypot(*radar_velocity(poses, 1, np.array([t0, t1]))))
 
     def sample(self, t: float, points: np.ndarray, ego_pose: np.ndarray, image: np.ndarray | None) -> dict:
         """Add a new frame (as :meth:`__call__`) and return its sample (:meth:`FrameDataset.__getitem__`)."""

@@ -6,8 +6,10 @@ points. (ii) Ray-guided reflector search (Eq. 16): candidates along the ray from
 ridge (structure tensor), and the candidate whose line collects the most surface evidence is the
 reflector ``(c, n)``. (iii) Geometric mirroring (Eq. 17) and the final set (Eq. 18) with adjacent
 candidates merged. With known walls instead of a map (:func:`trace_with_walls`, supp. Table 7) the
-reflector is the first wall the ray crosses. Radar frame throughout (x forward, y left, m); no
-learned parts.
+reflector is the first wall the ray crosses. Before clustering, given the points' Doppler and the
+radar's speed, wall classes that a standing radar sees move become the pedestrian classes of the
+same order (:func:`standing_relabel`). Radar frame throughout (x forward, y left, m); no learned
+parts.
 """
 
 from __future__ import annotations
@@ -18,33 +20,47 @@ import numpy as np
 from scipy.ndimage import gaussian_filter, map_coordinates
 
 from sim.geometry import first_crossing
+from sim.labels import Label
 from sim.schema import Schema, spec
 
 from .bev import BevConfig
 from .clustering import dbscan
 
-__all__ = ["TracerConfig", "Estimates", "cluster_centres", "mirror", "merge", "trace", "trace_with_walls", "SOURCE_DIRECT", "SOURCE_MIRRORED"]
+__all__ = ["TracerConfig", "Estimates", "cluster_centres", "mirror", "merge", "standing_relabel", "trace", "trace_with_walls",
+           "SOURCE_DIRECT", "SOURCE_MIRRORED"]
 
 SOURCE_DIRECT = 1
 SOURCE_MIRRORED = 3
-FIRST, THIRD = 1, 3
+FIRST, THIRD = int(Label.FIRST), int(Label.THIRD)
 
 
 @dataclass(frozen=True)
 class TracerConfig(Schema):
     """DBSCAN radii (m) and minimum cluster sizes; reflector search step, evidence window and
-    threshold; merge radius (m) of the final set."""
+    threshold; merge radius (m) of the final set. ``eps_third`` 0.6 m (not wider) keeps two
+    hidden pedestrians walking a metre apart in two clusters, and ``surface_threshold`` 0.2 lets a
+    faint stretch of the map still serve as a reflector: both chosen on a dataset of their own (30
+    scenarios drawn with seed 1, none of them trained or scored on), README "Closed loop".
+
+    ``still_doppler``: a point classed as a wall return (1st- or 3rd-bounce surface) whose
+    |Doppler| exceeds this (m/s) while the radar stands (speed at most ``still_speed``, m/s) is
+    taken for the pedestrian return of the same order, since every path over static walls reads
+    zero Doppler at a standing radar; 0 turns the rule off. A driving radar gets no such rule: a
+    static multi-bounce path's Doppler depends on its departure direction, which is not measured.
+    """
 
     eps_first: float = spec(0.6, gt=0.0)
     min_first: int = spec(3, min=1)
-    eps_third: float = spec(0.8, gt=0.0)
+    eps_third: float = spec(0.6, gt=0.0)
     min_third: int = spec(3, min=1)
     ray_step: float = spec(0.1, gt=0.0)
     min_range: float = spec(1.0, min=0.0)
     line_half_length: float = spec(1.0, gt=0.0)
     structure_sigma: float = spec(0.5, gt=0.0)
-    surface_threshold: float = spec(0.3, min=0.0, max=1.0)
+    surface_threshold: float = spec(0.2, min=0.0, max=1.0)
     merge_radius: float = spec(0.8, min=0.0)
+    still_doppler: float = spec(0.2, min=0.0, max=100.0)
+    still_speed: float = spec(0.05, min=0.0, max=100.0)
 
 
 @dataclass(frozen=True)
@@ -115,6 +131,20 @@ def merge(est: Estimates, radius: float) -> Estimates:
     return Estimates(*(np.array([r[i] for r in rows]) for i in range(6)))
 
 
+def standing_relabel(labels: np.ndarray, doppler: np.ndarray | None, radar_speed: float | None,
+                     cfg: TracerConfig = TracerConfig()) -> np.ndarray:
+    """Point classes (n,) with the wall returns that move at a standing radar (|Doppler| above
+    ``cfg.still_doppler`` m/s, radar speed at most ``cfg.still_speed`` m/s) made pedestrian returns
+    of the same order; unchanged without Doppler (n,) or radar speed (m/s) or with the rule off."""
+    if doppler is None or radar_speed is None or cfg.still_doppler <= 0 or radar_speed > cfg.still_speed:
+        return labels
+    moving = np.abs(np.asarray(doppler)) > cfg.still_doppler
+    out = np.array(labels, copy=True)
+    out[moving & (out == Label.FIRST_SURFACE)] = FIRST
+    out[moving & (out == Label.THIRD_SURFACE)] = THIRD
+    return out
+
+
 def _direct(xy: np.ndarray, labels: np.ndarray, cfg: TracerConfig) -> Estimates:
     centres, sizes = cluster_centres(xy[labels == FIRST], cfg.eps_first, cfg.min_first)
     nan = np.full_like(centres, np.nan)
@@ -128,13 +158,17 @@ def _sample(field: np.ndarray, xy: np.ndarray, bev: BevConfig) -> np.ndarray:
     return map_coordinates(field, [rows.ravel(), cols.ravel()], order=1, mode="constant", cval=0.0).reshape(xy.shape[:-1])
 
 
-def trace(xy: np.ndarray, labels: np.ndarray, surface: np.ndarray, bev: BevConfig, cfg: TracerConfig = TracerConfig()) -> Estimates:
+def trace(xy: np.ndarray, labels: np.ndarray, surface: np.ndarray, bev: BevConfig, cfg: TracerConfig = TracerConfig(),
+          doppler: np.ndarray | None = None, radar_speed: float | None = None) -> Estimates:
     """Localize pedestrians from predicted classes and a predicted surface map.
 
     Args:
         xy: (n, 2) the frame's radar points. labels: (n,) their (predicted) classes.
         surface: (H, W) reflective-surface probability on ``bev``.
+        doppler: (n,) the points' Doppler (m/s) and radar_speed: the radar's speed (m/s, from
+            odometry), for :func:`standing_relabel`; None: classes used as they are.
     """
+    labels = standing_relabel(labels, doppler, radar_speed, cfg)
     direct = _direct(xy, labels, cfg)
     centres, sizes = cluster_centres(xy[labels == THIRD], cfg.eps_third, cfg.min_third)
     if len(centres) == 0:
@@ -180,9 +214,12 @@ def trace(xy: np.ndarray, labels: np.ndarray, surface: np.ndarray, bev: BevConfi
     return merge(Estimates.concat([direct, mirrored]), cfg.merge_radius)
 
 
-def trace_with_walls(xy: np.ndarray, labels: np.ndarray, walls: np.ndarray, normals: np.ndarray, cfg: TracerConfig = TracerConfig()) -> Estimates:
+def trace_with_walls(xy: np.ndarray, labels: np.ndarray, walls: np.ndarray, normals: np.ndarray, cfg: TracerConfig = TracerConfig(),
+                     doppler: np.ndarray | None = None, radar_speed: float | None = None) -> Estimates:
     """The fixed-geometry variant: the reflector of each 3rd-bounce cluster is the first known wall
-    (segments (r, 4) and unit normals (r, 2), radar frame) that the ray to the cluster crosses."""
+    (segments (r, 4) and unit normals (r, 2), radar frame) that the ray to the cluster crosses;
+    ``doppler``, ``radar_speed`` as for :func:`trace`."""
+    labels = standing_relabel(labels, doppler, radar_speed, cfg)
     direct = _direct(xy, labels, cfg)
     centres, sizes = cluster_centres(xy[labels == THIRD], cfg.eps_third, cfg.min_third)
     if len(centres) == 0 or len(walls) == 0:

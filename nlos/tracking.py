@@ -50,8 +50,11 @@ class TrackerConfig(Schema):
     estimate with this probability. ``confirm_hits`` of the first ``confirm_window`` frames (M of
     N, birth frame included) confirm a track; ``max_misses`` (K) consecutive misses end a
     confirmed one. Field of view (radar frame of the current odometry pose): a track farther than
-    ``max_range`` (m) or more than ``half_fov_deg`` off boresight ends; mirrored estimates place
-    hidden pedestrians beside the radar's own +/-60 deg sector, hence the wider default.
+    ``max_range`` (m) or more than ``half_fov_deg`` off boresight ends. By default no azimuth
+    ends a track: mirrored estimates place hidden pedestrians outside the radar's own +/-60 deg
+    sector, and a driving ego keeps seeing the pedestrians it passes (through walls and at the
+    sector's edge) after they leave it; a 90 deg limit lost 8 % of the LOS pedestrian-frames of
+    the ego-dynamic held-out scenarios (benchmarks/tracking.py).
     """
 
     acceleration_psd: float = spec(0.5, gt=0.0, max=100.0)
@@ -63,7 +66,7 @@ class TrackerConfig(Schema):
     confirm_window: int = spec(3, min=1, max=100)
     max_misses: int = spec(5, min=1, max=1000)
     max_range: float = spec(20.0, gt=0.0, max=1000.0)
-    half_fov_deg: float = spec(90.0, gt=0.0, max=180.0)
+    half_fov_deg: float = spec(180.0, gt=0.0, max=180.0)
 
     def _check(self) -> None:
         if self.confirm_hits > self.confirm_window:
@@ -205,9 +208,12 @@ class Tracker:
             updated[ti] = True
             self.hits += updated
             self.misses = np.where(updated, 0, self.misses + 1)
-            # an estimate inside a live track's gate is a second view of that pedestrian (a direct and a
-            # mirrored estimate the tracer did not merge) far more often than a new one: no birth
-            free = ~np.isin(np.arange(len(z)), zi) & ~np.any(d2 <= self._gate, axis=0)
+            # an estimate of the other source inside the gate of a track updated now is a second
+            # view of that pedestrian (a direct and a mirrored estimate the tracer did not merge)
+            # far more often than a new one: no birth. One of the same source is another pedestrian
+            # beside it (the tracer merges one source's estimates of one pedestrian): born.
+            other_view = (d2 <= self._gate) & updated[:, None] & (self.source[:, None] != source[None, :])
+            free = ~np.isin(np.arange(len(z)), zi) & ~np.any(other_view, axis=0)
             self._birth(z[free], source[free], r_var[free])
             updated = np.concatenate([updated, np.ones(int(free.sum()), dtype=bool)])
             self.age += 1

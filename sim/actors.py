@@ -333,19 +333,30 @@ class EgoSpec(Schema):
 
 
 class Ego:
-    """The ego vehicle's true motion and its radar's pose."""
+    """The ego vehicle's true motion and its radar's pose.
 
-    def __init__(self, spec_: EgoSpec):
+    ``spec``: what the scenario says of the ego; its speed knots are the plan, which a driven
+    ego (:meth:`driven`) leaves for its ``trajectory.speed``.
+    """
+
+    def __init__(self, spec_: EgoSpec, trajectory: Trajectory | None = None):
         self.spec = spec_
-        knots = np.asarray(spec_.speed_knots, dtype=np.float64)
-        self.trajectory = Trajectory(
-            Route.from_waypoints(np.asarray(spec_.waypoints), spec_.corner_radius),
-            SpeedProfile(knots[:, 0], knots[:, 1]),
-        )
+        if trajectory is None:
+            knots = np.asarray(spec_.speed_knots, dtype=np.float64)
+            route = Route.from_waypoints(np.asarray(spec_.waypoints), spec_.corner_radius)
+            trajectory = Trajectory(route, SpeedProfile(knots[:, 0], knots[:, 1]))
+        self.trajectory = trajectory
+
+    def driven(self, speed_knots: tuple[tuple[float, float], ...]) -> "Ego":
+        """The same ego on the same route at other speed knots ``(time s, speed m/s)``: what a
+        closed-loop controller makes of it, step by step (:mod:`sim.env`). The route is not
+        rebuilt, nor the spec validated again: the controller's integration keeps the knots valid."""
+        knots = np.asarray(speed_knots, dtype=np.float64)
+        return Ego(self.spec, Trajectory(self.trajectory.route, SpeedProfile(knots[:, 0], knots[:, 1])))
 
     @property
     def is_static(self) -> bool:
-        return bool(np.all(np.asarray(self.spec.speed_knots)[:, 1] == 0))
+        return bool(np.all(self.trajectory.speed.speeds == 0))
 
     def pose(self, t: np.ndarray) -> np.ndarray:
         """True ego pose ``[x, y, yaw]`` (..., 3) in the world at times ``t``."""

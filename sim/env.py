@@ -41,7 +41,6 @@ The core is pure functions (:func:`advance`, :func:`odometry_reading`, :func:`st
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -330,7 +329,7 @@ class RadarEnv(gym.Env):
 
     def _ego(self) -> Ego:
         """The ego driving the scenario's route at the speeds integrated so far."""
-        return Ego(dataclasses.replace(self._ep.scenario.ego, speed_knots=self._ep.knots))
+        return self._ep.sim.ego.driven(self._ep.knots)
 
     def step(self, action):
         ep, cfg = self._ep, self.config

@@ -218,16 +218,25 @@ def _cfar(rd: np.ndarray, power: np.ndarray, nd: int, config: "RadarConfig") -> 
     range-Doppler cell's power exceeds ``cfar_ratio`` times the noise floor (1) plus the mean power
     of the training cells around it in range, guard cells excluded: both sides averaged (``ca``),
     or the smaller (``so``) or larger (``go``) of the two sides' means, as TI's CFAR-CASO/CAGO."""
-    keys, inv = np.unique(rd, return_inverse=True)
+    if len(rd) == 0:
+        return np.zeros(0, dtype=bool)
+    # rd is sorted (cells are in key order): its distinct keys and each cell's place among them
+    first = np.flatnonzero(np.diff(rd, prepend=rd[:1] - 1))
+    keys = rd[first]
+    inv = np.repeat(np.arange(len(keys)), np.diff(first, append=len(rd)))
     rd_power = np.bincount(inv, weights=power)
+    reach = (config.cfar_guard + config.cfar_train) * nd
+    # range-Doppler power on a dense grid with a margin of the training window on both sides, so
+    # that each training cell is one lookup (0 where no return lit it)
+    lo = keys[0] - reach
+    grid = np.zeros(int(keys[-1] - lo) + reach + 1)
+    grid[keys - lo] = rd_power
     offsets = np.arange(config.cfar_guard + 1, config.cfar_guard + config.cfar_train + 1)
 
     def side(sign: int) -> np.ndarray:
         total = np.zeros(len(keys))
         for o in sign * offsets:
-            probe = keys + o * nd  # the same Doppler bin, o range bins away
-            i = np.clip(np.searchsorted(keys, probe), 0, len(keys) - 1)
-            total += np.where(keys[i] == probe, rd_power[i], 0.0)
+            total += grid[keys - lo + o * nd]  # the same Doppler bin, o range bins away
         return total / config.cfar_train
 
     lead, lag = side(-1), side(1)

@@ -3,6 +3,7 @@ another architecture is refused naming its layers; frozen parts stay as loaded t
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import tomllib
@@ -13,7 +14,7 @@ import torch
 from nlos.checkpoint import LAST, RunError, load_checkpoint
 from nlos.finetune import InitConfig, initialise, param_groups, read_source
 from nlos.model import build_model
-from nlos.train import TrainConfig, load_train_config, train
+from nlos.train import QUICK, TrainConfig, load_train_config, train
 from sim.generate import load_generation_config
 from sim.schema import ConfigError, from_dict, merge
 
@@ -149,3 +150,9 @@ def test_the_documented_pretraining_examples_fit_together():
     assert radar.mount == (3.7, 0.7, 0.5, 25.0) and radar.range_resolution == 0.15 and not gen.camera_enabled
     assert cfg.data.bev.covers(radar.max_range, radar.fov_deg) and not cfg.uses_camera
     build_model(cfg)  # the grid divides into the model's 1/4 resolution
+
+
+def test_the_documented_paper_split_config_is_the_quick_model_with_its_own_schedule():
+    cfg = load_train_config(ROOT / "docs" / "examples" / "paper_split_quick_train.toml", quick=True)
+    assert (cfg.epochs, cfg.train_frame_stride, cfg.eval_frame_stride) == (6, 2, 4)
+    assert dataclasses.replace(cfg, epochs=QUICK.epochs, train_frame_stride=1, eval_frame_stride=1) == QUICK

@@ -7,7 +7,11 @@ import pytest
 
 from nlos.bev import BevConfig
 from nlos.labels import local_tangents, splat_surface
-from nlos.tracer import SOURCE_DIRECT, SOURCE_MIRRORED, Estimates, TracerConfig, merge, trace, trace_with_walls
+from nlos.tracer import (SOURCE_DIRECT, SOURCE_MIRRORED, Estimates, TracerConfig, merge, standing_relabel, trace,
+                         trace_with_walls)
+from sim.labels import Label
+from sim.scenario import demo_scenario
+from sim.simulator import SimulationConfig, Simulator
 
 WALLS = np.array([[6.0, -10.0, 6.0, 10.0]])
 NORMALS = np.array([[-1.0, 0.0]])
@@ -86,3 +90,43 @@ def test_empty_input_gives_no_estimate():
     assert len(trace(xy, lab, np.zeros(bev.shape), bev)) == 0
     # too few points for a cluster
     assert len(trace_with_walls(xy[:2], lab[:2], WALLS, NORMALS)) == 0
+
+
+def test_standing_relabel_moves_only_wall_classes_that_move_at_a_standing_radar():
+    lab = np.array([0, 1, 2, 3, 4, 4, 5, 5])
+    dop = np.array([0.9, 0.9, 0.9, 0.9, 0.9, -0.1, -0.5, 0.15])
+    cfg = TracerConfig(still_doppler=0.2, still_speed=0.05)
+    assert standing_relabel(lab, dop, 0.0, cfg).tolist() == [0, 1, 2, 3, 1, 4, 3, 5]
+    # a driving radar, no odometry, no Doppler or the rule off: the classes stay
+    for args in ((dop, 0.5, cfg), (dop, None, cfg), (None, 0.0, cfg), (dop, 0.0, TracerConfig(still_doppler=0.0))):
+        assert standing_relabel(lab, *args).tolist() == lab.tolist()
+    assert lab.tolist() == [0, 1, 2, 3, 4, 4, 5, 5]  # the input is not changed
+
+
+def test_a_hidden_walker_called_a_wall_ghost_is_mirrored_at_a_standing_radar():
+    rng = np.random.default_rng(3)
+    xy, lab = _frame(rng, [(3.0, 4.0)], [])
+    ghost = np.full(len(lab), 5)  # the model took the walker's 3rd-bounce points for a wall ghost
+    dop = np.full(len(lab), -0.6)
+    assert len(trace_with_walls(xy, ghost, WALLS, NORMALS, doppler=dop, radar_speed=None)) == 0
+    est = trace_with_walls(xy, ghost, WALLS, NORMALS, doppler=dop, radar_speed=0.0)
+    assert est.source.tolist() == [SOURCE_MIRRORED]
+    np.testing.assert_allclose(est.position, trace_with_walls(xy, lab, WALLS, NORMALS).position)
+
+
+def test_every_static_path_reads_zero_doppler_at_a_standing_radar(b1):
+    # the premise of the standing-radar rule, on simulated frames: a standing ego, walkers moving
+    sim = Simulator(demo_scenario(b1.spec, np.random.default_rng(4)), SimulationConfig(), seed=4)
+    assert sim.ego.is_static
+    doppler, moving = [], []
+    for t in (1.0, 3.0, 5.0):
+        d = sim.frame(t, np.random.default_rng(int(t))).detections
+        wall = np.isin(d.label, [Label.FIRST_SURFACE, Label.THIRD_SURFACE])
+        doppler.append(d.points[wall, 2])
+        moving.append(d.points[np.isin(d.label, [Label.FIRST, Label.THIRD]), 2])
+    doppler, moving = np.concatenate(doppler), np.concatenate(moving)
+    assert len(doppler) > 50 and len(moving) > 20
+    # a cell reports the Doppler of its strongest contributor, so a wall cell only moves where a
+    # walker's return shares it
+    assert np.mean(np.abs(doppler) <= TracerConfig().still_doppler) > 0.98
+    assert np.mean(np.abs(moving) > TracerConfig().still_doppler) > 0.5

@@ -312,3 +312,20 @@ def test_ttc_follows_a_turning_route():
 def test_footprint_is_validated():
     with pytest.raises(ConfigError, match="rear_overhang"):
         dataclasses.replace(FOOT, rear_overhang=5.0)
+
+
+def test_a_pedestrian_the_ego_passes_keeps_its_track_until_out_of_range():
+    # the radar drives along +x at 8 m/s past a walker standing 3 m to its left at x = 10: the
+    # walker goes from ahead to beside and behind the radar while its estimates keep coming
+    n = 30  # the walker stays within 20 m (max_range)
+    poses = np.column_stack([8.0 * np.arange(n) * DT, np.zeros(n), np.zeros(n)])
+    walker = np.array([10.0, 3.0])
+    frames = [(to_local(walker[None], p[:2], p[2]), np.array([SOURCE_DIRECT])) for p in poses]
+    out = run(Tracker(), frames, poses)
+    assert all(f.reported.sum() == 1 for f in out[1:]) and len({int(f.ids[0]) for f in out}) == 1
+    behind = [k for k, p in enumerate(poses) if p[0] > walker[0] + 3.0]  # more than 45 deg behind the radar
+    narrow = run(Tracker(TrackerConfig(half_fov_deg=90.0)), frames, poses)
+    assert behind and all(len(narrow[k]) == 0 for k in behind)
+    # a walker beyond max_range ends its track in its birth frame
+    far = run(Tracker(TrackerConfig(max_range=5.0)), frames[:3], poses[:3])
+    assert all(len(f) == 0 for f in far)

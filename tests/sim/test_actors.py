@@ -4,6 +4,7 @@ Velocities are checked against central finite differences of positions, distance
 against values worked out by hand in the comments.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -272,6 +273,19 @@ def test_driving_ego_distance():
     np.testing.assert_allclose(pose[:, 0] - 1.0, expected, atol=1e-12)
     np.testing.assert_allclose(pose[:, 1], 2.0, atol=1e-12)
     np.testing.assert_allclose(pose[:, 2], 0.0, atol=1e-12)
+
+
+def test_a_driven_ego_moves_as_one_built_with_those_speeds():
+    spec = EgoSpec(waypoints=((0.0, 0.0), (30.0, 0.0), (30.0, -40.0)), speed_knots=((0.0, 5.0),), corner_radius=6.0)
+    knots = ((0.0, 5.0), (1.0, 3.0), (1.5, 0.0), (4.0, 0.0))
+    driven, rebuilt = Ego(spec).driven(knots), Ego(dataclasses.replace(spec, speed_knots=knots))
+    t = np.linspace(0.0, 6.0, 61)
+    np.testing.assert_array_equal(driven.pose(t), rebuilt.pose(t))
+    for x in (0.3, 1.2, 5.0):
+        for a, b in zip(driven.radar_state(x), rebuilt.radar_state(x)):
+            np.testing.assert_array_equal(a, b)
+    assert driven.is_static == rebuilt.is_static is False
+    assert Ego(spec).driven(((0.0, 0.0),)).is_static
 
 
 RIGHT_TURN = EgoSpec(waypoints=((0.0, 0.0), (30.0, 0.0), (30.0, -40.0)), speed_knots=((0.0, 5.0),),

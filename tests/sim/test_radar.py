@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from sim.radar import KIND_NOISE, ClutterConfig, RadarConfig, detect, window_power
+from sim.radar import KIND_NOISE, ClutterConfig, RadarConfig, _cfar, detect, window_power
 from sim.labels import Label
 from sim.raytrace import Kind, Returns
 
@@ -206,6 +206,26 @@ def test_cfar_modes_at_the_ends_of_an_extended_wall(mode, edge_cells):
     expected = np.concatenate([bins[:edge_cells], bins[40 - edge_cells:]]) if edge_cells else np.zeros(0)
     assert kept.tolist() == expected.tolist()
     assert np.sum(det.label == Label.FIRST) == 1
+
+
+@pytest.mark.parametrize("mode", ["ca", "so", "go"])
+def test_cfar_matches_a_cell_by_cell_computation(mode):
+    cfg = quiet(cfar_ratio_db=3.0, cfar_guard=2, cfar_train=3, cfar_mode=mode)
+    rng = np.random.default_rng(7)
+    nd, na = 16, 4
+    # sparse cells over a few range bins (below zero too: a window's lobe reaches past bin 0),
+    # several angle cells per range-Doppler cell, as detect builds them: sorted by key
+    keys = np.unique(rng.integers(-3 * nd * na, 30 * nd * na, 300))
+    power = rng.exponential(5.0, len(keys))
+    rd = keys // na
+    got = _cfar(rd, power, nd, cfg)
+    rd_power = {k: power[rd == k].sum() for k in np.unique(rd)}
+    for i, k in enumerate(rd):
+        sides = [sum(rd_power.get(k + sign * o * nd, 0.0) for o in range(3, 6)) / 3 for sign in (-1, 1)]
+        train = {"ca": sum(sides) / 2, "so": min(sides), "go": max(sides)}[mode]
+        assert got[i] == (rd_power[k] >= 10 ** 0.3 * (1 + train)), (i, k)
+    assert got.any() and not got.all()
+    assert _cfar(np.zeros(0, dtype=np.int64), np.zeros(0), nd, cfg).shape == (0,)
 
 
 def test_cell_averaging_cfar_masks_extended_clutter_but_not_an_isolated_target():
