@@ -170,7 +170,7 @@ class OnlineLocalizer:
 
     def sample(self, t: float, points: np.ndarray, ego_pose: np.ndarray, image: np.ndarray | None) -> dict:
         """Add a new frame (as :meth:`__call__`) and return its sample (:meth:`FrameDataset.__getitem__`)."""
-        self.frames.append((t, np.asarray(points[:, :4], dtype=np.float32), np.asarray(ego_pose, dtype=np.float64), image))
+        self.frames.append((t, np.array(points[:, :4], dtype=np.float32), np.array(ego_pose, dtype=np.float64), image))
         counts = [len(f[1]) for f in self.frames]
         cam = self.camera
         seq = Sequence(name="live", ego="dynamic", split=None, layout=None, time=np.array([f[0] for f in self.frames]),
