@@ -40,7 +40,7 @@ class TracerConfig(Schema):
     threshold; merge radius (m) of the final set. ``eps_third`` 0.6 m (not wider) keeps two
     hidden pedestrians walking a metre apart in two clusters, and ``surface_threshold`` 0.2 lets a
     faint stretch of the map still serve as a reflector: both chosen on a dataset of their own (30
-    scenarios drawn with seed 1, none of them trained or scored on), README "Closed loop".
+    scenarios drawn with seed 1, none of them trained or scored on; README, "Tests and benchmarks").
 
     ``still_doppler``: a point classed as a wall return (1st- or 3rd-bounce surface) whose
     |Doppler| exceeds this (m/s) while the radar stands (speed at most ``still_speed``, m/s) is
