@@ -97,7 +97,8 @@ class LocalizedFrame:
     """One held-out frame localized by the proposed method, with its ground truth.
 
     ``xy``: (n, 2) the frame's radar points (radar frame, m), ``doppler``: (n,) theirs (m/s);
-    ``pred``: (n,) their predicted classes; ``radar_speed``: the odometry's (m/s, None without odometry);
+    ``pred``: (n,) their predicted classes; ``radar_velocity``: (2,) the odometry's, in this frame's radar
+    frame (m/s; None without odometry);
     ``surface``: (H, W) the predicted map; ``truth``: (P, 2) pedestrians in the radar frame of the
     true pose (m); ``nlos``, ``observed`` (the radar returned ``min_points`` from it), ``direct``
     (as many 1st-bounce points): (P,); ``learn_s``, ``trace_s``: the two stages' times (s).
@@ -114,9 +115,18 @@ class LocalizedFrame:
     nlos: np.ndarray
     observed: np.ndarray
     direct: np.ndarray
-    radar_speed: float | None
+    radar_velocity: np.ndarray | None
     learn_s: float
     trace_s: float
+
+    @property
+    def radar_speed(self) -> float | None:
+        """The odometry's radar speed (m/s; None without odometry)."""
+        return _speed(self.radar_velocity)
+
+
+def _speed(velocity: np.ndarray | None) -> float | None:
+    return None if velocity is None else float(np.hypot(*velocity))
 
 
 def localized_frames(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence], bench: BenchConfig,
@@ -131,8 +141,8 @@ def localized_frames(model: torch.nn.Module, cfg: TrainConfig, sequences: list[S
         seq = sequences[si]
         if si not in odometry:
             odometry[si] = radar_poses(seq.odometry, seq.radar_mount) if seq.odometry is not None else None
-        # the radar's speed as the odometry reads it (the tracer's standing-radar rule)
-        speed = float(np.hypot(*radar_velocity(odometry[si], k, seq.time))) if odometry[si] is not None else None
+        # the radar's velocity as the odometry reads it (the tracer's standing-radar rule, the baselines)
+        v = radar_velocity(odometry[si], k, seq.time) if odometry[si] is not None else None
         batch = collate([dataset[i]])
         t0 = time.perf_counter()
         with torch.no_grad():
@@ -143,7 +153,7 @@ def localized_frames(model: torch.nn.Module, cfg: TrainConfig, sequences: list[S
         pred = out.point_logits.argmax(1).numpy()
         surface = torch.sigmoid(out.surface_logits[0]).numpy()
         t0 = time.perf_counter()
-        est = trace(xy, pred, surface, cfg.data.bev, bench.tracer, doppler, speed)
+        est = trace(xy, pred, surface, cfg.data.bev, bench.tracer, doppler, _speed(v))
         trace_s = time.perf_counter() - t0
         pose = seq.radar_pose[k]
         truth = to_local(seq.ped_position[k].astype(np.float64), pose[:2], pose[3])
@@ -154,7 +164,7 @@ def localized_frames(model: torch.nn.Module, cfg: TrainConfig, sequences: list[S
         # directly observed: as many 1st-bounce points as any localizer needs for a cluster (a
         # single limb return past a wall end is not yet an observation a LOS detector could use)
         direct = _supported(inst, lab == 1, len(truth), bench.min_points)
-        yield LocalizedFrame(si, k, xy, doppler, pred, surface, est, truth, seq.ped_nlos[k], observed, direct, speed, learn_s, trace_s)
+        yield LocalizedFrame(si, k, xy, doppler, pred, surface, est, truth, seq.ped_nlos[k], observed, direct, v, learn_s, trace_s)
 
 
 def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence], bench: BenchConfig,
@@ -179,8 +189,7 @@ def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence]
         trace_s.append(lf.trace_s)
         pose = seq.radar_pose[k]
         walls, normals = _walls_in_radar(seq, pose)
-        odo_poses = radar_poses(seq.odometry, seq.radar_mount)
-        v = radar_velocity(odo_poses, k, seq.time)
+        v = lf.radar_velocity
         if si not in rays_cache:
             rays_cache[si] = camera_rays(seq, 4) if seq.images is not None else None
         results = {
