@@ -47,7 +47,12 @@ _RCS_SHARE = np.array([0.35, 0.07, 0.06, 0.06, 0.04, 0.04, 0.09, 0.09, 0.10, 0.1
 
 @dataclass(frozen=True)
 class PedestrianSpec(Schema):
-    """A pedestrian walking ``waypoints`` (world, m) at ``speed`` from ``start_time`` (s)."""
+    """A pedestrian walking ``waypoints`` (world, m) at ``speed`` from ``start_time`` (s).
+
+    ``accel_distance``: the first metres of the walk are covered at a constant acceleration from
+    standstill up to ``speed`` (the Euro NCAP targets' acceleration distance G); 0 steps off at
+    full speed.
+    """
 
     waypoints: tuple[tuple[float, float], ...] = spec(min_length=2)
     speed: float = spec(1.3, min=0.1, max=4.0)
@@ -56,6 +61,17 @@ class PedestrianSpec(Schema):
     rcs_dbsm: float = spec(-3.0, min=-30.0, max=10.0)
     gait_phase: float = spec(0.0, min=-10.0, max=10.0)
     corner_radius: float = spec(0.8, min=0.0, max=10.0)
+    accel_distance: float = spec(0.0, min=0.0, max=20.0)
+
+    def speed_profile(self) -> SpeedProfile:
+        """Speed (m/s) over time: standing until ``start_time``, accelerating over
+        ``accel_distance`` (constant acceleration: ``2 G / v`` seconds), then walking at ``speed``."""
+        if self.accel_distance == 0:
+            return SpeedProfile.constant(self.speed, self.start_time)
+        ramp = 2 * self.accel_distance / self.speed
+        if self.start_time <= 0:
+            return SpeedProfile(np.array([0.0, ramp]), np.array([0.0, self.speed]))
+        return SpeedProfile(np.array([0.0, self.start_time, self.start_time + ramp]), np.array([0.0, 0.0, self.speed]))
 
     def _check(self) -> None:
         pts = np.asarray(self.waypoints, dtype=float)
@@ -94,7 +110,7 @@ class Pedestrian:
         h = spec_.height
         self.trajectory = Trajectory(
             Route.from_waypoints(np.asarray(spec_.waypoints), spec_.corner_radius),
-            SpeedProfile.constant(spec_.speed, spec_.start_time),
+            spec_.speed_profile(),
         )
         self.hip_height = 0.53 * h
         self.thigh = 0.245 * h

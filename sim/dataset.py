@@ -35,7 +35,9 @@ __all__ = [
 ]
 
 SCHEMA = "nlos-radar-scenario"
-VERSION = 1
+#: The version this writer writes; readers take every version of :data:`READABLE`.
+VERSION = 2
+READABLE = (1, 2)
 MANIFEST = "manifest.json"
 MANIFEST_SCHEMA = "nlos-radar-dataset"
 
@@ -66,6 +68,10 @@ REQUIRED: dict[str, tuple[str, int]] = {
     "reflector_normal": ("f", 2),
     "reflector_object": ("i", 1),
 }
+#: What version 2 adds: per frame and pedestrian, line of sight and NLOS-observed; per pedestrian
+#: the NLOS window's times (s, NaN: never; ``ped_t_conflict`` only for a conflict pedestrian)
+V2_FRAME = {"ped_los": ("b", 2), "ped_nlos_observed": ("b", 2)}
+V2_PEDESTRIAN = {"ped_t_first_nlos": ("f", 1), "ped_t_emerge": ("f", 1), "ped_t_conflict": ("f", 1)}
 FRAME_ARRAYS = ("ego_pose", "odometry", "radar_pose", "radar_velocity", "ped_position", "ped_velocity", "ped_heading", "ped_nlos")
 POINT_ARRAYS = tuple(k for k in REQUIRED if k.startswith("radar_") and k not in ("radar_offsets", "radar_pose", "radar_velocity"))
 CAMERA_ARRAYS = {
@@ -207,9 +213,10 @@ def _read_meta(path: Path, npz) -> dict:
         raise DatasetError(f"{path}: field 'meta': expected a JSON object, got {type(meta).__name__}")
     if meta.get("schema") != SCHEMA:
         raise DatasetError(f"{path}: field 'meta.schema': expected {SCHEMA!r}, got {meta.get('schema')!r}")
-    if meta.get("version") != VERSION:
+    if meta.get("version") not in READABLE:
         raise DatasetError(
-            f"{path}: field 'meta.version': this reader knows schema version {VERSION}, got {meta.get('version')!r}"
+            f"{path}: field 'meta.version': this reader knows schema versions {', '.join(map(str, READABLE))}, "
+            f"got {meta.get('version')!r}"
         )
     return meta
 
@@ -217,6 +224,9 @@ def _read_meta(path: Path, npz) -> dict:
 def _validate(f: ScenarioFile) -> None:
     where = str(f.path)
     required = dict(REQUIRED)
+    if f.meta["version"] >= 2:
+        required.update(V2_FRAME)
+        required.update(V2_PEDESTRIAN)
     if f.meta.get("camera"):
         required.update(CAMERA_ARRAYS)
     for name, (kind, ndim) in required.items():
@@ -232,10 +242,18 @@ def _validate(f: ScenarioFile) -> None:
             raise DatasetError(
                 f"{where}: field '{name}': expected dtype kind {kind!r} with {ndim} dims, got {a.dtype} {a.shape}"
             )
-    for name in FRAME_ARRAYS:
+    for name in FRAME_ARRAYS + (tuple(V2_FRAME) if f.meta["version"] >= 2 else ()):
         a = f[name]
         if a.shape[0] != n_frames:
             raise DatasetError(f"{where}: field '{name}': expected {n_frames} rows, got {a.shape[0]}")
+    if f.meta["version"] >= 2:
+        n_ped = f["ped_position"].shape[1]
+        for name in V2_FRAME:
+            if f[name].shape != (n_frames, n_ped):
+                raise DatasetError(f"{where}: field '{name}': expected shape {(n_frames, n_ped)}, got {f[name].shape}")
+        for name in V2_PEDESTRIAN:
+            if f[name].shape != (n_ped,):
+                raise DatasetError(f"{where}: field '{name}': expected {n_ped} values (one per pedestrian), got shape {f[name].shape}")
     off = f["radar_offsets"]
     n_points = len(f["radar_label"])
     if len(off) != n_frames + 1 or off[0] != 0 or off[-1] != n_points or np.any(np.diff(off) < 0):
@@ -269,8 +287,9 @@ def read_manifest(out_dir: str | Path, require_complete: bool = True) -> dict:
         raise DatasetError(f"{path}: expected a JSON object, got {type(body).__name__}")
     if body.get("schema") != MANIFEST_SCHEMA:
         raise DatasetError(f"{path}: field 'schema': expected {MANIFEST_SCHEMA!r}, got {body.get('schema')!r}")
-    if body.get("version") != VERSION:
-        raise DatasetError(f"{path}: field 'version': this reader knows version {VERSION}, got {body.get('version')!r}")
+    if body.get("version") not in READABLE:
+        raise DatasetError(f"{path}: field 'version': this reader knows versions {', '.join(map(str, READABLE))}, "
+                           f"got {body.get('version')!r}")
     if not isinstance(body.get("scenarios"), list):
         raise DatasetError(f"{path}: field 'scenarios': expected a list")
     if require_complete and body.get("complete") is False:

@@ -36,11 +36,13 @@ from .lidar import Lidar, LidarConfig
 from .radar import KIND_NOISE
 from .labels import LABEL_NAMES, SEMANTIC_CLASSES
 from .raytrace import Kind
+from .conflict import sample_conflict
 from .families import FamilySpec, sample_member, scene_hash
 from .scenario import Plan, PlannedScenario, SamplerConfig, ScenarioError, ScenarioSpec, sample_scenario
 from .scene import SceneSpec
 from .schema import Schema, from_dict, load_toml, spec, to_dict
 from .simulator import SimulationConfig, Simulator
+from .window import nlos_observed, observation_times
 
 __all__ = ["GenerationConfig", "load_generation_config", "config_hash", "simulate_scenario", "generate", "check_dataset",
            "dataset_lock", "GenerationInterrupted", "Summary", "LOCK", "RayCluster", "ClusterError"]
@@ -77,8 +79,10 @@ def config_hash(config: GenerationConfig, scenes: dict[str, SceneSpec | FamilySp
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-#: How many members of its families a scenario draws, one after the other, before giving up.
+#: How many members of its families a scenario draws, one after the other, before giving up (a
+#: conflict kind rules out whole members at once: no through road, no room for its parked cars).
 MEMBER_TRIES = 5
+CONFLICT_MEMBER_TRIES = 20
 
 
 def sample_planned(plan: PlannedScenario, scenes: dict[str, SceneSpec | FamilySpec], config: GenerationConfig,
@@ -91,11 +95,20 @@ def sample_planned(plan: PlannedScenario, scenes: dict[str, SceneSpec | FamilySp
     """
     rng = np.random.default_rng([seed, plan.index, 0])
     error = None
-    for attempt in range(MEMBER_TRIES if any(isinstance(s, FamilySpec) for s in scenes.values()) else 1):
+    conflict = config.sampler.conflict
+    tries = (CONFLICT_MEMBER_TRIES if conflict is not None else MEMBER_TRIES) if any(isinstance(s, FamilySpec) for s in scenes.values()) else 1
+    for attempt in range(tries):
         member_rng = np.random.default_rng([seed, plan.index, 5, attempt])
         drawn = {name: sample_member(s, member_rng) if isinstance(s, FamilySpec) else (s, None) for name, s in scenes.items()}
+        members = {k: v[0] for k, v in drawn.items()}
         try:
-            scenario = sample_scenario({k: v[0] for k, v in drawn.items()}, plan.ego, config.sampler, rng, plan.layout)
+            if conflict is None:
+                scenario = sample_scenario(members, plan.ego, config.sampler, rng, plan.layout)
+            else:
+                # a static plan entry stands the ego (0 km/h); a dynamic one drives at the set speed
+                speed = 0.0 if plan.ego == "static" else conflict.ego_speed_kmh
+                pool = {plan.layout: members[plan.layout]} if plan.layout is not None else members
+                scenario = sample_conflict(pool, speed, config.sampler, rng)
         except ScenarioError as exc:
             error = exc
             continue
@@ -139,13 +152,20 @@ def simulate_scenario(
 
     n_ped = len(scenario.pedestrians)
     refl = sim.scene.reflectors
+    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    los = np.array([f.pedestrians.los for f in frames], dtype=bool).reshape(-1, n_ped)
+    observed = nlos_observed(offsets, cat("instance"), cat("order"), n_ped)
+    t_first, t_emerge = observation_times(times, los, observed)
+    t_conflict = np.full(n_ped, np.nan)
+    if scenario.conflict is not None:
+        t_conflict[scenario.conflict.pedestrian] = scenario.conflict.time
     arrays: dict[str, np.ndarray] = {
         "time": times,
         "ego_pose": np.array([f.ego_pose for f in frames]).reshape(-1, 3),
         "odometry": odo,
         "radar_pose": np.array([f.radar_pose for f in frames]).reshape(-1, 4),
         "radar_velocity": np.array([f.radar_velocity for f in frames]).reshape(-1, 3),
-        "radar_offsets": np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+        "radar_offsets": offsets,
         "radar_points": cat("points"),
         "radar_label": cat("label"),
         "radar_order": cat("order"),
@@ -160,6 +180,11 @@ def simulate_scenario(
         "ped_velocity": np.array([f.pedestrians.velocity for f in frames], dtype=np.float32).reshape(-1, n_ped, 2),
         "ped_heading": np.array([f.pedestrians.heading for f in frames], dtype=np.float32).reshape(-1, n_ped),
         "ped_nlos": np.array([f.pedestrians.nlos for f in frames], dtype=bool).reshape(-1, n_ped),
+        "ped_los": los,
+        "ped_nlos_observed": observed,
+        "ped_t_first_nlos": t_first,
+        "ped_t_emerge": t_emerge,
+        "ped_t_conflict": t_conflict,
         "reflectors": refl.segments,
         "reflector_normal": refl.normal,
         "reflector_object": refl.object_id.astype(np.int32),

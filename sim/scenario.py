@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from .freespace import FreeSpace
 
 from .actors import Ego, EgoSpec, Pedestrian, PedestrianSpec
+from .conflict import Conflict, ConflictConfig, _Unplaceable
 from .driver import drive, obstacle_times, reach_time, speed_limit
 from .route import Route
 from .scene import BUILTIN_MATERIALS, Material, SceneSpec, TJunction, WallOverride, build_scene, layout_name
@@ -51,7 +52,8 @@ class ScenarioSpec(Schema):
     """The scene, the ego vehicle, the pedestrians and the duration (s) of one scenario.
 
     ``kinds`` names each pedestrian's role (``los_approach``, ``los_leave``, ``nlos_left``,
-    ``nlos_right``, or ``custom``).
+    ``nlos_right``, a conflict kind of :mod:`sim.conflict`, ``background``, or ``custom``);
+    ``conflict`` describes the would-be impact of a conflict scenario.
     """
 
     scene: SceneSpec
@@ -59,6 +61,12 @@ class ScenarioSpec(Schema):
     pedestrians: tuple[PedestrianSpec, ...] = ()
     kinds: tuple[str, ...] = ()
     duration: float = spec(10.0, gt=0.0, max=3600.0)
+    conflict: Conflict | None = None
+
+    def _check(self) -> None:
+        if self.conflict is not None and self.conflict.pedestrian >= len(self.pedestrians):
+            raise FieldError("conflict.pedestrian", f"expected an index below {len(self.pedestrians)} (the pedestrians), "
+                             f"got {self.conflict.pedestrian}")
 
 
 #: supp. Table 2: (layout, LOS approach, LOS leave, NLOS left, NLOS right, scenarios).
@@ -144,6 +152,7 @@ class SamplerConfig(Schema):
     pedestrians: int | None = spec(None, min=1, max=10)
     max_tries: int = spec(50, min=1, max=100_000)
     jitter: JitterConfig = spec(factory=JitterConfig)
+    conflict: ConflictConfig | None = None
 
     def _check(self) -> None:
         if self.ego_speed_min_kmh > self.ego_speed_max_kmh:
@@ -244,10 +253,6 @@ def split_plan(total: int | None = None, held_out_layouts: tuple[str, ...] = ())
 
 class ScenarioError(ValueError):
     """No valid scenario could be placed: the message names the scene and the failed constraint."""
-
-
-class _Unplaceable(Exception):
-    """One attempt failed a constraint (its message says which); the sampler tries again."""
 
 
 def _jitter_scene(base: SceneSpec, cfg: JitterConfig, rng: np.random.Generator) -> SceneSpec:
@@ -535,6 +540,7 @@ def check_scenario(scenario: ScenarioSpec, fs: FreeSpace, pedestrian_radius: flo
     from .freespace import ego_footprint, touches
 
     times = np.arange(0.0, scenario.duration + step / 2, step)
+    times = times[times <= scenario.duration]
     ego = scenario.ego
     pose = Ego(ego).pose(times)
     radar = _radar_xy(ego, times)

@@ -49,13 +49,16 @@ class PedestrianTruth:
     """Ground truth of every pedestrian at one time (P rows, world frame).
 
     ``position`` is the hip centre projected on the ground (m), ``velocity`` its velocity (m/s),
-    ``nlos`` the paper's rule (the radar-to-pedestrian ray crosses a reflector).
+    ``nlos`` the paper's rule (the radar-to-pedestrian ray crosses a reflector), ``los`` whether
+    the radar sees part of the body: a straight, unobstructed line from the radar to one of its
+    scatter points inside the azimuth field of view, at any range (None where not computed).
     """
 
     position: np.ndarray
     velocity: np.ndarray
     heading: np.ndarray
     nlos: np.ndarray
+    los: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -144,10 +147,16 @@ class Simulator:
         """Height (m) of the road or sidewalk surface under each point (k, 2)."""
         origin = np.column_stack([xy, np.full(len(xy), 50.0)])
         down = np.tile([0.0, 0.0, -1.0], (len(xy), 1))
-        dist, prim = self.tracer.static.first_hit(origin, down)
+        _, prim = self.tracer.static.first_hit(origin, down)
         kinds = self.scene.object_kind_ids()[self.scene.face_object[np.maximum(prim, 0)]]
         ground = (prim >= 0) & np.isin(kinds, [OBJECT_KINDS.index("road"), OBJECT_KINDS.index("sidewalk")])
-        return np.where(ground, 50.0 - dist, 0.0)
+        # the height on the hit triangle's plane in float64: Embree's float32 distance from 50 m up
+        # would quantise it by microns, which the body's velocity (no slope term) does not follow
+        a, b, c = (self.scene.vertices[self.scene.faces[np.maximum(prim, 0), k]] for k in range(3))
+        n = np.cross(b - a, c - a)
+        safe = np.where(np.abs(n[:, 2]) > 1e-12, n[:, 2], 1.0)
+        z = a[:, 2] - (n[:, 0] * (xy[:, 0] - a[:, 0]) + n[:, 1] * (xy[:, 1] - a[:, 1])) / safe
+        return np.where(ground & (np.abs(n[:, 2]) > 1e-12), z, 0.0)
 
     def _static_clutter(self, rng: np.random.Generator) -> Scatterers:
         """Ground scatterers scattered over the scene and point scatterers along the curbs."""
@@ -271,16 +280,33 @@ class Simulator:
             dynamic=occluder,
         )
         detections = detect(returns, radar, yaw, cfg.radar, rng)
+        truth = replace(self.pedestrian_truth(t, radar[:2]), los=self.line_of_sight(radar, yaw, sc, occluder))
         return RadarFrame(
             time=float(t),
             ego_pose=ego.pose(np.array(float(t))),
             radar_pose=np.array([radar[0], radar[1], radar[2], yaw]),
             radar_velocity=v_radar,
             detections=detections,
-            pedestrians=self.pedestrian_truth(t, radar[:2]),
+            pedestrians=truth,
             returns=returns,
             bodies=tuple(bodies),
         )
+
+    def line_of_sight(self, radar: np.ndarray, yaw: float, sc: Scatterers, occluder: Occluder) -> np.ndarray:
+        """(P,) whether each pedestrian has a scatter point of ``sc`` that the radar at ``radar``
+        (3,) with boresight ``yaw`` (rad, world) sees straight and unobstructed by the scene and the
+        other bodies (its own body's clearance excepted, as for a direct return), inside the azimuth
+        field of view, at any range."""
+        body = np.flatnonzero(sc.kind == Kind.PEDESTRIAN)
+        start = np.broadcast_to(radar, (len(body), 3))
+        end = sc.position[body]
+        blocked = self.tracer.static.blocked(start, end, sc.clearance[body]) | occluder.blocked(start, end, sc.clearance[body])
+        rel = end[:, :2] - radar[:2]
+        azimuth = np.arctan2(rel[:, 1], rel[:, 0]) - yaw
+        inside = np.abs(np.angle(np.exp(1j * azimuth))) <= math.radians(self.config.radar.fov_deg)
+        seen = np.zeros(len(self.pedestrians), dtype=bool)
+        seen[sc.instance[body[~blocked & inside]]] = True
+        return seen
 
 
 def _lift(body: BodyState, dz: float) -> BodyState:

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from sim.camera import CameraConfig
-from sim.dataset import DatasetError, read_manifest, read_scenario, write_manifest, write_scenario
+from sim.dataset import V2_FRAME, V2_PEDESTRIAN, VERSION, DatasetError, read_manifest, read_scenario, write_manifest, write_scenario
 from sim.generate import GenerationConfig, simulate_scenario
 from sim.scenario import PlannedScenario, SamplerConfig
 
@@ -52,6 +52,11 @@ def minimal(counts=(2, 0, 3), n_ped=1):
         "ped_velocity": np.zeros((n_frames, n_ped, 2), dtype=np.float32),
         "ped_heading": np.zeros((n_frames, n_ped), dtype=np.float32),
         "ped_nlos": np.zeros((n_frames, n_ped), dtype=bool),
+        "ped_los": np.zeros((n_frames, n_ped), dtype=bool),
+        "ped_nlos_observed": np.zeros((n_frames, n_ped), dtype=bool),
+        "ped_t_first_nlos": np.full(n_ped, np.nan),
+        "ped_t_emerge": np.full(n_ped, np.nan),
+        "ped_t_conflict": np.full(n_ped, np.nan),
         "reflectors": np.array([[0.0, 0.0, 1.0, 0.0]]),
         "reflector_normal": np.array([[0.0, 1.0]]),
         "reflector_object": np.array([0], dtype=np.int32),
@@ -87,7 +92,7 @@ def test_round_trip_keeps_every_array_and_the_meta(tmp_path, simulated):
             if a.dtype.kind == "f":
                 assert np.array_equal(np.isnan(a), np.isnan(b)), name
             assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), name
-        expected = json.loads(json.dumps({"schema": "nlos-radar-scenario", "version": 1, **meta}))
+        expected = json.loads(json.dumps({"schema": "nlos-radar-scenario", "version": VERSION, **meta}))
         assert f.meta == expected
         assert f.n_frames == 4 == len(f["time"])
     # the case exercises NaN padding, the camera and several pedestrians
@@ -134,7 +139,7 @@ def test_file_opens_with_numpy_alone(tmp_path, simulated):
     )
     res = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, check=True)
     got = json.loads(res.stdout)
-    assert got == {"schema": "nlos-radar-scenario", "version": 1, "frames": 4, "n": meta["points"], "rgb": [4, 16, 32, 3]}
+    assert got == {"schema": "nlos-radar-scenario", "version": VERSION, "frames": 4, "n": meta["points"], "rgb": [4, 16, 32, 3]}
 
 
 # --- reproducible, atomic writes ----------------------------------------------------------------------
@@ -301,9 +306,32 @@ def test_a_crafted_valid_file_reads(tmp_path):
     """The crafting route of the error tests makes a readable file when nothing is wrong."""
     meta, arrays = minimal()
     path = tmp_path / "ok.npz"
-    _savez(path, {"schema": "nlos-radar-scenario", "version": 1, **meta}, arrays)
+    _savez(path, {"schema": "nlos-radar-scenario", "version": VERSION, **meta}, arrays)
     with read_scenario(path) as f:
         assert f.n_frames == 3
+
+
+def test_a_version_1_file_still_reads_without_the_window_arrays(tmp_path):
+    meta, arrays = minimal()
+    old = {k: v for k, v in arrays.items() if k not in V2_FRAME and k not in V2_PEDESTRIAN}
+    path = tmp_path / "v1.npz"
+    _savez(path, {"schema": "nlos-radar-scenario", "version": 1, **meta}, old)
+    with read_scenario(path) as f:
+        assert f.meta["version"] == 1 and "ped_los" not in f
+    # the same arrays are refused as version 2, naming the first missing one
+    _savez(path, {"schema": "nlos-radar-scenario", "version": 2, **meta}, old)
+    with raises_naming(path, "ped_los", "missing"):
+        read_scenario(path)
+
+
+@pytest.mark.parametrize("name, shape", [("ped_los", (3, 2)), ("ped_t_emerge", (2,))])
+def test_window_arrays_of_the_wrong_shape_are_refused(tmp_path, name, shape):
+    meta, arrays = minimal()
+    arrays[name] = np.zeros(shape, dtype=arrays[name].dtype)
+    path = tmp_path / "bad.npz"
+    _savez(path, {"schema": "nlos-radar-scenario", "version": VERSION, **meta}, arrays)
+    with raises_naming(path, name, "expected"):
+        read_scenario(path)
 
 
 def test_no_meta_member(tmp_path):
@@ -459,7 +487,7 @@ def test_manifest_round_trip_sorts_by_index(tmp_path):
     path = write_manifest(tmp_path, {"seed": 3}, entries)
     assert path == tmp_path / "manifest.json"
     body = read_manifest(tmp_path)
-    assert body["seed"] == 3 and body["schema"] == "nlos-radar-dataset" and body["version"] == 1
+    assert body["seed"] == 3 and body["schema"] == "nlos-radar-dataset" and body["version"] == VERSION
     assert [e["file"] for e in body["scenarios"]] == ["a", "b"]
     assert sorted(os.listdir(tmp_path)) == ["manifest.json"]
 
