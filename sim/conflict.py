@@ -206,6 +206,7 @@ def contact_time(ego: EgoSpec, pedestrian: PedestrianSpec, radius: float, horizo
     from .freespace import ego_footprint, touches
 
     t = np.arange(0.0, horizon + step / 2, step)
+    t = t[t <= horizon]
     foot = ego_footprint(Ego(ego).pose(t), ego.length, ego.width, ego.radar_mount[0])
     hit = touches(foot, Pedestrian(pedestrian).trajectory.state(t)[0], radius)
     return float(t[np.argmax(hit)]) if hit.any() else None

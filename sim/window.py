@@ -5,7 +5,10 @@ Per frame and pedestrian the simulator knows whether the radar sees part of the 
 (:attr:`sim.simulator.PedestrianTruth.los`) and whether a detection after CFAR comes from this
 pedestrian by at least one wall bounce (*NLOS-observed*, from the detections' provenance). Per
 pedestrian that gives ``t_emerge`` (the first frame in line of sight) and ``t_first_nlos`` (the
-first NLOS-observed frame while still hidden); the physical NLOS lead is their difference.
+first NLOS-observed frame while still hidden); the physical NLOS lead is their difference (or,
+for a pedestrian the radar never sees directly before the run ends, the time from its first NLOS
+observation to the end). Line of sight counts only inside the radar's azimuth field of view: a
+pedestrian beside a turning car is out of sight though nothing stands between them.
 Times in seconds from the scenario's start; NaN where the event never happens in the run.
 """
 
@@ -13,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["nlos_observed", "observation_times", "lead_summary"]
+__all__ = ["nlos_observed", "observation_times", "leads", "lead_summary"]
 
 
 def nlos_observed(offsets: np.ndarray, instance: np.ndarray, order: np.ndarray, n_pedestrians: int) -> np.ndarray:
@@ -42,17 +45,21 @@ def observation_times(time: np.ndarray, los: np.ndarray, observed: np.ndarray) -
     return padded[first], padded[emerge]
 
 
-def lead_summary(t_first_nlos: np.ndarray, t_emerge: np.ndarray) -> dict:
-    """The physical NLOS lead ``t_emerge - t_first_nlos`` (s) over pedestrians that emerge:
-    ``count``, ``median``, ``p10``, ``p90`` (over those observed before emerging) and
-    ``never_observed`` (the share never NLOS-observed before emerging; pedestrians that never
-    emerge are left out, their lead unknown)."""
+def leads(t_first_nlos: np.ndarray, t_emerge: np.ndarray, t_end: np.ndarray | float) -> np.ndarray:
+    """(P,) the physical NLOS lead (s): from the first NLOS observation to the emergence, or to
+    ``t_end`` (the end of the run: a conflict run ends just before the would-be contact) for a
+    pedestrian the radar never sees directly; NaN for one never NLOS-observed while hidden."""
     first, emerge = np.asarray(t_first_nlos, float), np.asarray(t_emerge, float)
-    emerged = np.isfinite(emerge)
-    lead = (emerge - first)[emerged & np.isfinite(first)]
-    n = int(emerged.sum())
-    out = {"count": n, "observed": int(len(lead)),
-           "never_observed": float(1 - len(lead) / n) if n else float("nan")}
+    return np.where(np.isfinite(emerge), emerge, t_end) - first
+
+
+def lead_summary(lead: np.ndarray) -> dict:
+    """``count`` pedestrians, ``never_observed`` (the share with no NLOS observation while hidden)
+    and the ``median``, ``p10`` and ``p90`` lead (s) of the others (NaN where none)."""
+    lead = np.asarray(lead, dtype=np.float64)
+    seen = lead[np.isfinite(lead)]
+    n = len(lead)
+    out = {"count": n, "observed": int(len(seen)), "never_observed": float(1 - len(seen) / n) if n else float("nan")}
     for name, q in (("median", 50), ("p10", 10), ("p90", 90)):
-        out[name] = float(np.percentile(lead, q)) if len(lead) else float("nan")
+        out[name] = float(np.percentile(seen, q)) if len(seen) else float("nan")
     return out

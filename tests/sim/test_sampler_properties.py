@@ -10,8 +10,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from sim.actors import Ego, Pedestrian
+from sim.conflict import CONFLICT_KINDS, ConflictConfig
 from sim.families import BUILTIN_FAMILIES, builtin_family, sample_member
 from sim.layout import Arm, Junction
+from sim.conflict import sample_conflict
 from sim.scenario import SamplerConfig, ScenarioError, sample_scenario
 from sim.scene import SceneSpec, build_scene
 
@@ -63,6 +65,7 @@ def _check(s, speed_kmh: float | None) -> None:
     scene = build_scene(s.scene)
     tri = _solid_triangles(scene)
     times = np.arange(0.0, s.duration + STEP / 2, STEP)
+    times = times[times <= s.duration]
     pose = Ego(s.ego).pose(times)
     mx = s.ego.radar_mount[0]
     radar = pose[:, :2] + mx * np.column_stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])])
@@ -104,6 +107,38 @@ def test_scenarios_on_random_members_are_physically_possible(family, member, see
         assert family in str(exc) or scene.name in str(exc)
         return
     _check(s, speed if ego == "dynamic" else None)
+
+
+def _parked_cars_apart(s) -> None:
+    """No two parked cars of a junction overlap (their footprints, from the layout)."""
+    from shapely.geometry import Polygon
+
+    boxes = [Polygon(b) for _, b, _ in s.scene.junction.parked_boxes()] if s.scene.junction is not None else []
+    for i in range(len(boxes)):
+        for j in range(i + 1, len(boxes)):
+            assert not boxes[i].intersects(boxes[j]), f"parked cars {i} and {j} overlap"
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(kind=st.sampled_from(CONFLICT_KINDS), family=st.sampled_from(BUILTIN_FAMILIES), member=st.integers(0, 2**31 - 1),
+       seed=st.integers(0, 2**31 - 1), speed=st.sampled_from([0.0, 10.0, 15.0, 20.0, 30.0, 45.0, 60.0]))
+def test_conflict_scenarios_on_random_members_are_physically_possible(kind, family, member, seed, speed):
+    if kind == "cpta":
+        speed = min(speed, 20.0)
+    scene, _ = sample_member(builtin_family(family), np.random.default_rng(member))
+    cfg = SamplerConfig(conflict=ConflictConfig(kind=kind, ego_speed_kmh=speed))
+    try:
+        s = sample_conflict({family: scene}, speed, cfg, np.random.default_rng(seed))
+    except ScenarioError as exc:
+        assert family in str(exc) and kind in str(exc)
+        return
+    _check(s, speed)
+    _parked_cars_apart(s)
+    c = s.conflict
+    assert c.kind == kind and c.time >= 4.0 - 1e-9 and s.kinds[c.pedestrian] == kind
+    # the ego holds its set speed, and the run ends before the bodies would touch
+    assert np.allclose(np.array(s.ego.speed_knots)[:, 1], speed / 3.6)
+    assert (c.contact_time is None) == (speed == 0) and (speed == 0 or s.duration < c.contact_time <= c.time + 1e-9)
 
 
 @settings(max_examples=15, deadline=None)
