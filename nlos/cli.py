@@ -122,6 +122,38 @@ def _ray_address(text: str) -> str:
     return text
 
 
+def _radar(text: str):
+    """A radar preset by name or a TOML file with a ``[radar]`` table (sim.radar.load_radar)."""
+    from sim.radar import load_radar
+
+    try:
+        return load_radar(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _with_radar(generation, radar):
+    """The generation configuration with the simulated radar replaced (None: as it is)."""
+    if radar is None:
+        return generation
+    return dataclasses.replace(generation, simulation=dataclasses.replace(generation.simulation, radar=radar))
+
+
+def _with_conflict(generation, kind: str | None, speed: float | None):
+    """The generation configuration drawing ``kind`` conflict scenarios at ``speed`` km/h (None:
+    the configuration's own, or the kind's default speed)."""
+    from sim.conflict import ConflictConfig
+
+    if kind is None and speed is None:
+        return generation
+    base = generation.sampler.conflict
+    if base is None and kind is None:
+        raise ConfigError("--ego-speed sets a conflict kind's speed: give --conflict KIND (or a [sampler.conflict] table)")
+    changes = {k: v for k, v in (("kind", kind), ("ego_speed_kmh", speed)) if v is not None}
+    conflict = dataclasses.replace(base, **changes) if base is not None else ConflictConfig(**changes)
+    return dataclasses.replace(generation, sampler=dataclasses.replace(generation.sampler, conflict=conflict))
+
+
 def _new_or_directory(text: str) -> Path:
     path = Path(text)
     if path.exists() and not path.is_dir():
@@ -254,7 +286,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     from sim.scene import BUILTIN_SCENES
 
     scenes = scene_sources(args.scenes, args.family or ())
-    config = load_generation_config(args.config)
+    config = _with_conflict(_with_radar(load_generation_config(args.config), args.radar), args.conflict, args.ego_speed)
     # the held-out scenarios score every layout given (each once, then in the paper's proportions)
     plan = split_plan(args.scenarios, tuple(sorted(scenes)))
     header = {"created_by": "nlos generate",
@@ -279,7 +311,7 @@ def _open(args: argparse.Namespace, splits: tuple[str, ...] | None = None) -> li
 
 
 def _cmd_stats(args: argparse.Namespace) -> int:
-    from sim.stats import PAPER, realism_report
+    from sim.stats import PAPER, realism_report, window_report
 
     sequences = _open(args)
     report = realism_report(seq.recording() for seq in sequences)
@@ -295,6 +327,12 @@ def _cmd_stats(args: argparse.Namespace) -> int:
         for reason, n in seq.extra.get("ignored", {}).items():
             ignored[reason] = ignored.get(reason, 0) + int(n)
     report["ignored_by_reader"] = ignored
+    # the physical NLOS lead by family and ego speed, where the files hold the window's truth
+    windows: dict[str, list] = {}
+    for seq in sequences:
+        if "window" in seq.extra:
+            windows.setdefault(f"{seq.family or '-'} @ {seq.extra['window']['speed_kmh']:g} km/h", []).append(seq.extra["window"])
+    report["nlos_window"] = {name: window_report(w) for name, w in sorted(windows.items())}
     if args.json:
         print(json.dumps(report))
         return 0
@@ -318,6 +356,17 @@ def _cmd_stats(args: argparse.Namespace) -> int:
             cs, cd = (f"{100 * g['clutter_ratio'][e]:.1f}%" if g['clutter_ratio'][e] == g['clutter_ratio'][e] else "-"
                       for e in ("static", "dynamic"))
             print(f"{name:<34}{g['scenarios']:>10}{g['frames']:>8}{g['points_per_frame']:>14.1f}{cs:>16}{cd:>17}")
+    if report["nlos_window"]:
+        print(f"\nphysical NLOS lead of the hidden pedestrians (s: from the first NLOS observation to the first line of sight)")
+        print(f"{'family @ ego speed':<30}{'scenarios':>10}{'pedestrians':>12}{'NLOS frames':>12}{'median':>8}{'p10':>7}{'p90':>7}"
+              f"{'never observed':>16}")
+        def num(v):
+            return f"{v:.1f}" if v == v else "-"
+
+        for name, w in report["nlos_window"].items():
+            never = f"{100 * w['never_observed']:.0f}%" if w["never_observed"] == w["never_observed"] else "-"
+            print(f"{name:<30}{w['scenarios']:>10}{w['count']:>12}{w['nlos_pedestrian_frames']:>12}{num(w['median']):>8}"
+                  f"{num(w['p10']):>7}{num(w['p90']):>7}{never:>16}")
     return 0
 
 
@@ -436,6 +485,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from .bench import load_bench_config, run_bench
 
     cfg = load_bench_config(args.config, full=args.full)
+    if args.radar is not None:
+        cfg = dataclasses.replace(cfg, generation=_with_radar(cfg.generation, args.radar))
     try:
         summary = run_bench(args.out, cfg, data=args.data, reuse=args.reuse,
                             progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=desc.startswith("bench")))
@@ -469,6 +520,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     cfg = load_over(SweepConfig, SweepConfig(), args.config)
     cfg = dataclasses.replace(cfg, **{k: v for k, v in (("scenarios", args.scenarios), ("seed", args.seed),
                                                          ("workers", args.workers)) if v is not None})
+    cfg = dataclasses.replace(cfg, generation=_with_conflict(_with_radar(cfg.generation, args.radar), args.conflict, None))
     result = run_sweep(args.param, args.values, args.run, args.out, cfg, family=args.family,
                        progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=desc.startswith("sweep")),
                        log=lambda msg: tqdm.write(msg))
@@ -489,6 +541,8 @@ def _cmd_closedloop(args: argparse.Namespace) -> int:
                                                          ("scenarios", args.scenarios), ("seed", args.seed),
                                                          ("policies", tuple(args.policies) if args.policies else None))
                                       if v is not None})
+    if args.radar is not None:
+        cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, simulation=dataclasses.replace(cfg.env.simulation, radar=args.radar)))
     result = run_closed_loop(args.run, args.out, cfg, scenes=args.scenes, families=tuple(args.family or ()),
                              progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, unit="policy x speed"))
     print((Path(args.out) / "closed_loop.md").read_text())
@@ -507,6 +561,14 @@ def _data_arguments(p: argparse.ArgumentParser, positional: bool = False) -> Non
                    help="reader configuration (TOML: GhostConfig, RadarScenesConfig or RosbagConfig fields)")
 
 
+def _radar_argument(p: argparse.ArgumentParser) -> None:
+    from sim.radar import RADAR_PRESETS
+
+    p.add_argument("--radar", type=_radar, metavar="NAME|FILE",
+                   help=f"the simulated radar: a preset ({', '.join(RADAR_PRESETS)}; docs/radar.md) or a TOML file with a "
+                        "[radar] table (default: the configuration's, the paper's)")
+
+
 def _threads_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=_integer(1, 256), default=1,
                    help="torch threads (default 1: fastest when other work shares the cores; try the number of cores on a "
@@ -518,6 +580,8 @@ def _seed_argument(p: argparse.ArgumentParser, text: str) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from sim.conflict import CONFLICT_KINDS
+
     from . import __version__
 
     parser = _Parser(prog="nlos", description=__doc__.split("\n\n")[0])
@@ -570,6 +634,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "the cluster at ADDRESS (HOST:6379; every node must see --out at the same path); needs "
                         "pip install 'nlos-radar[ray]'")
     p.add_argument("--config", type=_file, help="generation configuration (TOML: [simulation], [sampler], [camera], [lidar], ...)")
+    p.add_argument("--conflict", choices=CONFLICT_KINDS,
+                   help="conflict scenarios of this kind (Euro NCAP AEB VRU: cpnco, cpna, cpfa; the paper's corner case; "
+                        "cpta, the turning case) instead of the paper's configurations")
+    p.add_argument("--ego-speed", type=_number(0.0, 60.0, "km/h"), metavar="KMH",
+                   help="with --conflict: the ego's set speed (0: standing; else 10-60 km/h, cpta 10-20)")
+    _radar_argument(p)
     p.add_argument("--force", action="store_true",
                    help="replace the dataset files of an OUT made with another seed, configuration or plan (other files stay)")
     p.set_defaults(func=_cmd_generate)
@@ -623,6 +693,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "when missing (default: OUT/data)")
     p.add_argument("--reuse", action="store_true",
                    help="keep the runs in OUT/runs that finished with the same configuration (resume, re-score)")
+    _radar_argument(p)
     _threads_argument(p)
     p.set_defaults(func=_cmd_bench)
 
@@ -636,6 +707,8 @@ def build_parser() -> argparse.ArgumentParser:
     _seed_argument(p, "seed of the scenarios, the same at every value (default 0)")
     p.add_argument("--workers", type=_integer(1, 256), help="worker processes for the generation")
     p.add_argument("--config", type=_file, help="sweep configuration (TOML: SweepConfig fields: [generation], [bench], ego, ...)")
+    p.add_argument("--conflict", choices=CONFLICT_KINDS, help="sweep conflict scenarios of this kind (see nlos generate)")
+    _radar_argument(p)
     p.add_argument("--out", type=_new_or_directory, default=Path("sweeps"), help="output directory (default: sweeps/)")
     _threads_argument(p)
     p.set_defaults(func=_cmd_sweep, seed=None)

@@ -38,14 +38,14 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from .actors import Ego, EgoSpec, Pedestrian, PedestrianSpec
-from .layout import Junction, ParkedCar
+from .layout import ParkedCar
 from .route import Route
-from .scene import SceneSpec, build_scene
 from .schema import FieldError, Schema, spec
 
 if TYPE_CHECKING:
     from .freespace import FreeSpace
     from .scenario import SamplerConfig, ScenarioSpec
+    from .scene import SceneSpec
 
 __all__ = ["CONFLICT_KINDS", "CROSSING_KINDS", "ConflictConfig", "Conflict", "Protocol", "PROTOCOL", "sample_conflict",
            "bumper_crossing", "walk_time", "contact_time"]
@@ -411,6 +411,7 @@ def _place(spec_: SceneSpec, speed_kmh: float, cfg: SamplerConfig, rng: np.rando
     """One attempt at a conflict scenario on one (jittered) scene."""
     from .freespace import FreeSpace
     from .scenario import ScenarioSpec, _radar_xy, check_scenario
+    from .scene import build_scene
 
     cc: ConflictConfig = cfg.conflict
     proto = PROTOCOL[cc.kind]

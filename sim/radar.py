@@ -20,7 +20,8 @@ from .labels import Label
 from .raytrace import Kind, Returns
 from .schema import FieldError, Schema, spec
 
-__all__ = ["ClutterConfig", "RadarConfig", "Detections", "detect", "SPEED_OF_LIGHT", "KIND_NOISE"]
+__all__ = ["ClutterConfig", "RadarConfig", "Detections", "detect", "SPEED_OF_LIGHT", "KIND_NOISE", "RADAR_PRESETS",
+           "radar_preset", "load_radar"]
 
 SPEED_OF_LIGHT = 299_792_458.0
 #: Provenance kind of a false alarm (no scatterer at all).
@@ -156,6 +157,44 @@ class RadarConfig(Schema):
         """One-way power gain relative to boresight, ``cos(az)^q`` in front, zero behind."""
         c = np.cos(azimuth)
         return np.where(c > 0, np.abs(c) ** self.antenna_exponent, 0.0)
+
+
+#: The radar presets by name: the fields each sets over :class:`RadarConfig`'s defaults (the
+#: paper's mode). ``mrr``: a medium-range chirp of the same chip (600 MHz sweep, 256 samples at
+#: 6.4 Msps, 512 chirps of 60 us, +/-45 deg with a narrower beam); its SNR at the reference range
+#: is the paper's plus the radar equation's gains: +1.25 dB of integration time (512 x 40 us
+#: against 384 x 40 us of ADC samples) and +2.5 dB of two-way antenna gain (a cos^4 azimuth
+#: pattern instead of cos^2 holds 4/3 the directivity each way). docs/radar.md derives each.
+RADAR_PRESETS: dict[str, dict] = {
+    "paper": {},
+    "mrr": {"range_resolution": 0.25, "range_bins": 256, "chirps": 512, "chirp_period_s": 60e-6, "fov_deg": 45.0,
+            "antenna_exponent": 4.0, "snr_ref_db": 36.5 + 1.25 + 2.5},
+}
+
+
+def radar_preset(name: str) -> RadarConfig:
+    """The radar preset ``name`` (one of :data:`RADAR_PRESETS`)."""
+    from .schema import ConfigError
+
+    if name not in RADAR_PRESETS:
+        raise ConfigError(f"unknown radar preset {name!r}; presets: {', '.join(RADAR_PRESETS)} (or a TOML file with a [radar] table)")
+    return RadarConfig(**RADAR_PRESETS[name])
+
+
+def load_radar(name_or_path: str) -> RadarConfig:
+    """A preset by name, or a TOML file (``.toml``) whose ``[radar]`` table sets fields over the
+    paper's defaults."""
+    from .schema import ConfigError, from_dict, load_toml
+
+    if not str(name_or_path).endswith(".toml"):
+        return radar_preset(str(name_or_path))
+    table = load_toml(name_or_path)
+    if not isinstance(table.get("radar"), dict):
+        raise ConfigError(f"{name_or_path}: field 'radar': expected a [radar] table of RadarConfig fields")
+    unknown = [k for k in table if k != "radar"]
+    if unknown:
+        raise ConfigError(f"{name_or_path}: unknown field '{unknown[0]}'; a radar file holds one [radar] table")
+    return from_dict(RadarConfig, table["radar"], source=str(name_or_path), prefix="radar")
 
 
 @dataclass(frozen=True)

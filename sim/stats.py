@@ -25,7 +25,11 @@ import numpy as np
 
 from .geometry import crosses_any, to_world
 
-__all__ = ["PAPER", "BIN", "Recording", "surface_metrics", "realism_report"]
+__all__ = ["PAPER", "BIN", "Recording", "surface_metrics", "realism_report", "HIDDEN_ROLES", "window_report"]
+
+#: Pedestrian roles that start hidden and whose NLOS window the report measures: the paper
+#: sampler's hidden roles and every conflict kind (background and line-of-sight roles are left out).
+HIDDEN_ROLES = ("nlos_left", "nlos_right", "cpnco", "cpna", "cpfa", "corner", "cpta")
 
 #: The paper's real-data figures (supp. Tables 3 and 5; 2,853,228 points over 12,539 frames).
 PAPER = {
@@ -165,3 +169,21 @@ def realism_report(recordings: Iterable[Recording]) -> dict:
         "surface_coverage": {e: mean(cov[e]) for e in cov},
         "surface_concentration": {e: mean(conc[e]) for e in conc},
     }
+
+
+def window_report(windows: Iterable[dict]) -> dict:
+    """The physical NLOS lead of the hidden pedestrians (:data:`HIDDEN_ROLES`) of scenarios, from
+    the version-2 truth each scenario's ``window`` holds (its keys: ``kinds``, ``t_first_nlos``,
+    ``t_emerge``, ``t_end``, ``nlos_frames``): :func:`sim.window.lead_summary` of their leads plus
+    ``scenarios`` and ``nlos_pedestrian_frames`` (hidden frames with an NLOS observation)."""
+    from .window import lead_summary, leads
+
+    lead, frames, n = [], 0, 0
+    for w in windows:
+        n += 1
+        keep = np.array([k in HIDDEN_ROLES for k in w["kinds"]], dtype=bool)
+        if not keep.any():
+            continue
+        lead.append(leads(np.asarray(w["t_first_nlos"])[keep], np.asarray(w["t_emerge"])[keep], w["t_end"]))
+        frames += int(np.asarray(w["nlos_frames"])[keep].sum())
+    return {"scenarios": n, "nlos_pedestrian_frames": frames, **lead_summary(np.concatenate(lead) if lead else np.zeros(0))}

@@ -37,6 +37,18 @@ def _lidar_in_radar_frame(f, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate([[0], np.cumsum(counts)]), moved
 
 
+def _window(meta: dict, f) -> dict:
+    """What ``nlos stats`` reports of the NLOS window: each pedestrian's role, window times and
+    NLOS-observed hidden frames, the ego's set (or highest) speed and when the run ends (s)."""
+    scenario = meta["scenario"]
+    conflict = scenario.get("conflict")
+    speed = conflict["ego_speed_kmh"] if conflict else max(v for _, v in scenario["ego"]["speed_knots"]) * 3.6
+    hidden_seen = f["ped_nlos_observed"] & ~f["ped_los"]
+    return {"kinds": list(meta["pedestrian_kinds"]), "t_first_nlos": f["ped_t_first_nlos"], "t_emerge": f["ped_t_emerge"],
+            "t_end": float(f["time"][-1] + 1.0 / meta["frame_rate_hz"]) if len(f["time"]) else 0.0,
+            "nlos_frames": hidden_seen.sum(axis=0), "speed_kmh": float(round(speed, 1)), "conflict": conflict}
+
+
 def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None) -> list[Sequence]:
     """Every scenario of a dataset directory (in manifest order), optionally only some splits."""
     path = Path(path)
@@ -72,6 +84,8 @@ def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None) -> l
                 radar_instance=f["radar_instance"],
                 extra={"radar": meta["radar"], "radar_scatterer": f["radar_scatterer"], "ped_velocity": f["ped_velocity"]},
             )
+            if "ped_t_emerge" in f:  # version 2: the NLOS window's truth
+                seq.extra["window"] = _window(meta, f)
             if camera:
                 seq.images = f["camera_rgb"]
                 seq.semantic = f["camera_semantic"]
