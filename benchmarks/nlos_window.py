@@ -6,12 +6,13 @@ Run: ``python benchmarks/nlos_window.py [--scenarios 20] [--workers 2]`` (writes
 For every conflict kind and ego speed, ``--scenarios`` seeded scenarios are drawn from the
 testbeds and the four junction families (a kind takes the members that can hold it), and each is
 simulated with every radar preset: the same scenarios for every preset (a paired design). Per
-scenario the conflict pedestrian's line of sight is computed in every frame and its NLOS
-observation (a detection after CFAR from it by at least one wall bounce) with the full radar chain
-in the frames before it emerges where it is within the radar's range (nothing else can change its
-window). Per cell: the physical NLOS lead (``t_emerge - t_first_nlos``, or to the end of the
+scenario the conflict pedestrian's window is measured by :func:`sim.window.measure_window` (line of
+sight in every frame, the full radar chain where it may be NLOS-observed) and its pre-check
+:func:`sim.window.window_limit` is recorded (which limit, range, field of view or SNR, rules a
+window out). Per cell: the physical NLOS lead (``t_emerge - t_first_nlos``, or to the end of the
 run where it is never seen directly; median, p10, p90 with a bootstrap interval of the median),
-the share never NLOS-observed while hidden (Wilson 95 % interval) and the NLOS pedestrian-frames.
+the share never NLOS-observed while hidden (Wilson 95 % interval), the NLOS pedestrian-frames and
+how many scenarios each limit rules out.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from sim.scenario import PlannedScenario, SamplerConfig, ScenarioError  # noqa: 
 from sim.scene import load_scenes  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 from sim.simulator import SimulationConfig, Simulator  # noqa: E402
-from sim.window import lead_summary, leads, nlos_observed, observation_times  # noqa: E402
+from sim.window import lead_summary, measure_window, sight, window_limit  # noqa: E402
 
 SPEEDS = (0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
 TURN_SPEEDS = (0.0, 10.0, 15.0, 20.0)
@@ -48,29 +49,13 @@ def _scenes() -> dict:
 
 
 def _window(scenario, radar, seed: int, index: int) -> dict:
-    """The conflict pedestrian's window in one scenario with one radar: line of sight in every
-    frame, then the full radar chain in the hidden frames where it is within the radar's range
-    (after its emergence, or further away, nothing changes the window)."""
+    """The conflict pedestrian's window in one scenario with one radar (the dataset's seeds)."""
     sim = Simulator(scenario, SimulationConfig(radar=radar), seed=seed * 100_003 + index)
-    times = sim.frame_times()
     i = scenario.conflict.pedestrian
-    los = np.zeros(len(times), dtype=bool)
-    near = np.zeros(len(times), dtype=bool)
-    for k, t in enumerate(times):
-        position, yaw, _ = sim.ego.radar_state(t)
-        sc, occluder = sim.scatterers(t, position)
-        los[k] = sim.line_of_sight(position, yaw, sc, occluder)[i]
-        near[k] = np.linalg.norm(sim.pedestrians[i].trajectory.state(np.array(t))[0] - position[:2]) < radar.max_range + 1.0
-    emerge = int(np.argmax(los)) if los.any() else len(times)
-    seen = np.zeros(len(times), dtype=bool)
-    traced = np.flatnonzero(near[:emerge])
-    for k in traced:
-        d = sim.frame(times[k], np.random.default_rng([seed, index, 1, int(k)])).detections
-        seen[k] = nlos_observed(np.array([0, len(d)]), d.instance, d.order, len(sim.pedestrians))[0, i]
-    first, emerged = observation_times(times, los[:, None], seen[:, None])
-    end = float(times[-1] + 1.0 / radar.frame_rate_hz)
-    return {"lead": float(leads(first, emerged, end)[0]), "t_first_nlos": float(first[0]), "t_emerge": float(emerged[0]),
-            "nlos_frames": int(seen.sum()), "frames": len(times), "traced": len(traced)}
+    seen = sight(sim, i)
+    w = measure_window(sim, i, lambda k: np.random.default_rng([seed, index, 1, k]), known=seen)
+    return {"lead": w.lead, "t_first_nlos": w.t_first_nlos, "t_emerge": w.t_emerge, "nlos_frames": w.nlos_frames,
+            "frames": w.frames, "traced": w.traced, "limit": window_limit(sim, i, known=seen)}
 
 
 def _task(job: tuple[str, float, int, int]) -> dict:
@@ -124,6 +109,8 @@ def summarise(rows: list[dict], seed: int) -> list[dict]:
                           **s, "never_observed_interval": list(_wilson(never, s["count"])),
                           "median_interval": list(_median_interval(seen, rng)),
                           "nlos_pedestrian_frames": int(sum(r[preset]["nlos_frames"] for r in done)),
+                          "ruled_out_by": {k: sum(1 for r in done if r[preset]["limit"] == k)
+                                           for k in ("never hidden", "range", "field of view", "SNR")},
                           "frames": int(sum(r[preset]["frames"] for r in done)),
                           "families": sorted({r["family"] for r in done})})
     return cells

@@ -10,13 +10,14 @@ After the Euro NCAP AEB VRU test protocol (2023, v4.5.1), placed on our junction
   street on the farside;
 * ``corner``: the paper's corner case: a pedestrian hidden in a side street on either side at
   the start (any speed of the sampler's range, start offset and impact fraction drawn) crosses
-  the ego's road;
-* ``cpta``: the turning case, where the layout ends the ego's road (the testbeds, L-junctions):
-  the ego turns at 10-20 km/h and an adult (5 km/h, 9.5 m along its path) crosses the road it
-  turns into, coming from behind the corner building.
+  the ego's road; where the layout ends the ego's road, it crosses the road the ego turns into;
+* ``cpta``: the turning case, where the layout ends the ego's road (B1, L- and most
+  Y-junctions): the ego turns at 10-20 km/h and an adult (5 km/h, 9.5 m along its path) crosses
+  the road it turns into, coming from behind the corner building.
 
 Crossing kinds drive straight through the junction (along the through road of a T with the
-pedestrian coming out of the stem, straight on at a cross). Timing as the protocol does it:
+pedestrian coming out of the stem, straight on at a cross or at B2, whose far road continues);
+a far wall at an angle that closes a through road rules that road out. Timing as the protocol does it:
 without braking, the pedestrian reaches the lateral offset ``H = W (p - 0.5)`` past the ego's
 centre line when the ego's front bumper reaches its path (``W`` the ego's width, ``p`` the impact
 fraction, counted from the side the pedestrian comes from); the ego starts at a time to collision
@@ -95,7 +96,9 @@ class ConflictConfig(Schema):
     a standing ego's nose to the pedestrian's path (m); ``corner_start``: the corner case's start
     offset from the ego's centre line (m); ``background``: how many other pedestrians walk the
     sidewalks; ``turn_lateral_accel``: the most lateral acceleration (m/s^2) the turning case
-    takes at its constant speed (the turn radius follows).
+    takes at its constant speed (the turn radius follows); ``nlos_lead_s``: ``[low, high]`` keeps
+    only scenarios whose conflict pedestrian is NLOS-observed that long (s) before it emerges
+    (:mod:`sim.window`: a pre-check by geometry and link budget, then the simulated frames).
     """
 
     kind: str = spec("corner", choices=CONFLICT_KINDS)
@@ -106,13 +109,14 @@ class ConflictConfig(Schema):
     corner_start: tuple[float, float] = spec((3.0, 8.0), min=1.0, max=30.0)
     background: tuple[int, int] = spec((0, 2), min=0, max=8)
     turn_lateral_accel: float = spec(4.0, gt=0.0, max=10.0)
+    nlos_lead_s: tuple[float, float] | None = spec(None, min=0.0, max=60.0)
 
     def _check(self) -> None:
         lo, hi = TURN_SPEED_RANGE if self.kind == "cpta" else SPEED_RANGE
         v = self.ego_speed_kmh
         if v != 0 and not lo <= v <= hi:
             raise FieldError("ego_speed_kmh", f"expected 0 (standing) or a speed in [{lo:g}, {hi:g}] km/h for {self.kind!r}, got {v!r}")
-        for name in ("impact_fraction", "ttc_start", "standing_distance", "corner_start", "background"):
+        for name in ("impact_fraction", "ttc_start", "standing_distance", "corner_start", "background", "nlos_lead_s"):
             pair = getattr(self, name)
             if pair is not None and pair[0] > pair[1]:
                 raise FieldError(name, f"expected [low, high] with low <= high, got [{pair[0]}, {pair[1]}]")
@@ -241,21 +245,33 @@ def _side_arms(fs: FreeSpace, entry: int, exit_: int) -> list[tuple[int, str]]:
 
 @dataclass
 class _Course:
-    """The ego's route (rear-axle reference, from far back) and the conflict pedestrian's line:
-    it walks along ``direction`` through ``point``; ``start`` builds its waypoints from the impact
-    point; ``parked``: cars the kind adds to the scene."""
+    """The ego's route (rear-axle reference, from far back, its waypoints and corner radius) and
+    the conflict pedestrian's line: it walks along ``direction`` through ``point``, straight or,
+    with a ``corner``, first along ``sidewalk`` (unit) to that corner (the turning case);
+    ``parked``: cars the kind adds to the scene."""
 
     route: Route
     waypoints: list[np.ndarray]
     corner_radius: float
     point: np.ndarray
     direction: np.ndarray
-    start: Callable[[np.ndarray, float], list[np.ndarray]]
-    entry: int
     parked: tuple[ParkedCar, ...] = ()
+    corner: np.ndarray | None = None
+    sidewalk: np.ndarray | None = None
+
+    def lead(self, q: np.ndarray, length: float) -> list[np.ndarray]:
+        """The pedestrian's waypoints before the impact point ``q``, ``length`` m of path from it."""
+        if self.corner is None:
+            return [q - length * self.direction]
+        if float((q - self.corner) @ self.direction) < 0.5:
+            raise _Unplaceable("the impact point lies behind the pedestrian's crossing start")
+        along = length - float(np.linalg.norm(q - self.corner))
+        if along < 0.5:
+            raise _Unplaceable("the crossing is longer than the pedestrian's path")
+        return [self.corner + along * self.sidewalk, self.corner]
 
 
-def _straight_course(fs: FreeSpace, kind: str, proto: Protocol, ego: EgoSpec, far: float, rng: np.random.Generator) -> _Course:
+def _straight_course(fs: FreeSpace, kind: str, ego: EgoSpec, far: float, rng: np.random.Generator) -> _Course:
     """A straight drive through the junction with a pedestrian coming out of a side street."""
     from .scenario import _turn
 
@@ -284,13 +300,7 @@ def _straight_course(fs: FreeSpace, kind: str, proto: Protocol, ego: EgoSpec, fa
     # in the half of the side street nearer the ego's approach: the corner building there hides it
     toward = 1.0 if float(_left(np.asarray(arm.direction)) @ np.asarray(fs.arms[entry].direction)) > 0 else -1.0
     lateral = toward * float(rng.uniform(0.0, 1.0)) * max(0.0, arm.width / 2 - 0.6)
-    line = _along(fs, k, fs.mouth(k), lateral)
-    direction = -np.asarray(arm.direction)
-
-    def walk(q: np.ndarray, length: float) -> list[np.ndarray]:
-        return [q - length * direction]
-
-    return _Course(route, points, radius, line, direction, walk, entry)
+    return _Course(route, points, radius, _along(fs, k, fs.mouth(k), lateral), -np.asarray(arm.direction))
 
 
 def _parked_course(fs: FreeSpace, spec_: SceneSpec, ego: EgoSpec, far: float, rng: np.random.Generator) -> _Course:
@@ -326,14 +336,8 @@ def _parked_course(fs: FreeSpace, spec_: SceneSpec, ego: EgoSpec, far: float, rn
         return c.arm != entry or mid + c.width / 2 < lo or mid - c.width / 2 > hi
     route = Route.from_waypoints(np.array([lane.start, lane.end]))
     u = np.asarray(arm.direction)
-    point = np.asarray(arm.origin) + path * u
-    direction = -_left(u)
-
-    def walk(q: np.ndarray, length: float) -> list[np.ndarray]:
-        return [q - length * direction]
-
     own = tuple(c for c in lay.parked if clear(c) and not any(_clash(c, a) for a in cars))
-    return _Course(route, [lane.start, lane.end], 0.0, point, direction, walk, entry, parked=own + cars)
+    return _Course(route, [lane.start, lane.end], 0.0, np.asarray(arm.origin) + path * u, -_left(u), parked=own + cars)
 
 
 def _turning_course(fs: FreeSpace, ego: EgoSpec, speed: float, cfg: ConflictConfig, far: float,
@@ -366,19 +370,7 @@ def _turning_course(fs: FreeSpace, ego: EgoSpec, speed: float, cfg: ConflictConf
     toward = 1.0 if float(n @ np.asarray(fs.arms[0].direction)) > 0 else -1.0
     side = toward * (arm.width / 2 - 0.6)
     cross = fs.mouth(k) + float(rng.uniform(1.0, 4.0))
-    point = _along(fs, k, cross, 0.0)
-    direction = -toward * n
-    corner = _along(fs, k, cross, side)
-
-    def walk(q: np.ndarray, length: float) -> list[np.ndarray]:
-        if float((q - corner) @ direction) < 0.5:
-            raise _Unplaceable("the impact point lies behind the cpta pedestrian's crossing start")
-        along = length - float(np.linalg.norm(q - corner))
-        if along < 0.5:
-            raise _Unplaceable("the crossing is longer than the cpta path")
-        return [corner + along * u, corner]
-
-    return _Course(route, points, r, point, direction, walk, 0)
+    return _Course(route, points, r, _along(fs, k, cross, 0.0), -toward * n, corner=_along(fs, k, cross, side), sidewalk=u)
 
 
 def _walk_end(fs: FreeSpace, start: np.ndarray, end: np.ndarray, radius: float) -> np.ndarray:
@@ -434,7 +426,7 @@ def _place(spec_: SceneSpec, speed_kmh: float, cfg: SamplerConfig, rng: np.rando
     elif turning:
         course = _turning_course(fs, ego, max(v, TURN_SPEED_RANGE[0] / 3.6), cc, far, rng)
     else:
-        course = _straight_course(fs, cc.kind, proto, ego, far, rng)
+        course = _straight_course(fs, cc.kind, ego, far, rng)
     fraction = cc.fraction(rng)
     width, front = ego.width, ego.radar_mount[0]
     h = width * (fraction - 0.5)  # past the centre line, along the walk
@@ -461,7 +453,7 @@ def _place(spec_: SceneSpec, speed_kmh: float, cfg: SamplerConfig, rng: np.rando
         walk_len = offset + h + float(rng.uniform(0.0, 5.0))  # along the sidewalk, then across
     if walk_len <= 0.5:
         raise _Unplaceable("the pedestrian would start at its impact point")
-    lead = course.start(q, walk_len)
+    lead = course.lead(q, walk_len)
     end = _walk_end(fs, q, q + 40.0 * course.direction, cfg.pedestrian_radius)
     waypoints = [*lead, q + 0.5 * course.direction] if np.linalg.norm(end - q) < 0.5 else [*lead, end]
     speed = (proto.speed_kmh / 3.6) if proto.speed_kmh is not None else float(rng.uniform(*cfg.pedestrian_speed))
@@ -545,20 +537,31 @@ def _clash(a: ParkedCar, b: ParkedCar) -> bool:
 
 
 def sample_conflict(scenes: dict[str, SceneSpec], speed_kmh: float, cfg: SamplerConfig, rng: np.random.Generator,
-                    rejected: Callable[[str], None] | None = None) -> ScenarioSpec:
+                    rejected: Callable[[str], None] | None = None, window: Callable | None = None) -> ScenarioSpec:
     """Draw one physically valid conflict scenario of ``cfg.conflict``'s kind at the ego speed
     ``speed_kmh`` on one of ``scenes`` (drawn uniformly, jittered like :func:`sim.scenario.sample_scenario`).
 
+    ``window``: with ``cfg.conflict.nlos_lead_s``, a function of a placed scenario giving the
+    limit that rules its NLOS window out (a string) or its :class:`sim.window.Window`
+    (:func:`sim.window.window_check`); only scenarios whose lead lies in the range are kept.
+    ``rejected`` is told why each attempt failed.
+
     Raises:
         ScenarioError: after ``cfg.max_tries`` attempts, or at once where no scene can hold the
-            kind (naming why).
+            kind (naming why; with ``nlos_lead_s``, which limits ruled the window out and the
+            largest lead found).
     """
     from .scenario import ScenarioError, _jitter_scene
 
-    if cfg.conflict is None:
+    cc = cfg.conflict
+    if cc is None:
         raise ValueError("the sampler configuration has no [conflict] table")
+    if cc.nlos_lead_s is not None and window is None:
+        raise ValueError("nlos_lead_s needs the window check of the simulation (sim.window.window_check)")
     names = sorted(scenes)
     unsuitable: dict[str, str] = {}
+    limits: dict[str, int] = {}
+    best = float("nan")
     last = ""
     for _ in range(cfg.max_tries):
         pool = [n for n in names if n not in unsuitable]
@@ -566,15 +569,36 @@ def sample_conflict(scenes: dict[str, SceneSpec], speed_kmh: float, cfg: Sampler
             break
         name = pool[int(rng.integers(len(pool)))]
         try:
-            return _place(_jitter_scene(scenes[name], cfg.jitter, rng), speed_kmh, cfg, rng)
+            scenario = _place(_jitter_scene(scenes[name], cfg.jitter, rng), speed_kmh, cfg, rng)
+            if cc.nlos_lead_s is None:
+                return scenario
+            found = window(scenario)
+            if isinstance(found, str):
+                raise _Unplaceable(f"no NLOS window can exist: {found}")
+            lo, hi = cc.nlos_lead_s
+            if not math.isnan(found.lead):
+                best = found.lead if math.isnan(best) else max(best, found.lead)
+            if lo <= found.lead <= hi:
+                return scenario
+            raise _Unplaceable("the pedestrian is never NLOS-observed while hidden" if math.isnan(found.lead)
+                               else f"an NLOS lead of {found.lead:.1f} s, outside [{lo:g}, {hi:g}] s")
         except _Unsuitable as exc:
             unsuitable[name] = last = str(exc)
         except _Unplaceable as exc:
             last = str(exc)
         except FieldError as exc:
             last = f"the jittered scene is impossible: {exc}"
+        if last.startswith("no NLOS window can exist: "):
+            key = last.removeprefix("no NLOS window can exist: ")
+            limits[key] = limits.get(key, 0) + 1
         if rejected is not None:
             rejected(last)
     where = ", ".join(names)
-    raise ScenarioError(f"scenes {where}: no valid {cfg.conflict.kind} scenario at {speed_kmh:g} km/h in {cfg.max_tries} tries; "
-                        f"the last one failed: {last}")
+    why = f"the last one failed: {last}"
+    if cc.nlos_lead_s is not None:
+        ruled = ", ".join(f"{k} {n}" for k, n in sorted(limits.items(), key=lambda kv: -kv[1])) or "none"
+        why += (f"; the NLOS window was ruled out by {ruled} (of {cfg.max_tries} tries); the largest lead found: "
+                + ("none observed" if math.isnan(best) else f"{best:.1f} s"))
+    raise ScenarioError(f"scenes {where}: no valid {cc.kind} scenario at {speed_kmh:g} km/h "
+                        f"{'with an NLOS lead in [%g, %g] s ' % cc.nlos_lead_s if cc.nlos_lead_s else ''}"
+                        f"in {cfg.max_tries} tries; {why}")

@@ -42,7 +42,7 @@ from .scenario import Plan, PlannedScenario, SamplerConfig, ScenarioError, Scena
 from .scene import SceneSpec
 from .schema import Schema, from_dict, load_toml, spec, to_dict
 from .simulator import SimulationConfig, Simulator
-from .window import nlos_observed, observation_times
+from .window import nlos_observed, observation_times, window_check
 
 __all__ = ["GenerationConfig", "load_generation_config", "config_hash", "simulate_scenario", "generate", "check_dataset",
            "dataset_lock", "GenerationInterrupted", "Summary", "LOCK", "RayCluster", "ClusterError"]
@@ -96,6 +96,12 @@ def sample_planned(plan: PlannedScenario, scenes: dict[str, SceneSpec | FamilySp
     rng = np.random.default_rng([seed, plan.index, 0])
     error = None
     conflict = config.sampler.conflict
+    reasons: dict[str, int] = {}
+
+    def rejected(why: str) -> None:
+        key = why.split(" at t = ")[0]
+        reasons[key] = reasons.get(key, 0) + 1
+
     tries = (CONFLICT_MEMBER_TRIES if conflict is not None else MEMBER_TRIES) if any(isinstance(s, FamilySpec) for s in scenes.values()) else 1
     for attempt in range(tries):
         member_rng = np.random.default_rng([seed, plan.index, 5, attempt])
@@ -103,12 +109,13 @@ def sample_planned(plan: PlannedScenario, scenes: dict[str, SceneSpec | FamilySp
         members = {k: v[0] for k, v in drawn.items()}
         try:
             if conflict is None:
-                scenario = sample_scenario(members, plan.ego, config.sampler, rng, plan.layout)
+                scenario = sample_scenario(members, plan.ego, config.sampler, rng, plan.layout, rejected=rejected)
             else:
                 # a static plan entry stands the ego (0 km/h); a dynamic one drives at the set speed
                 speed = 0.0 if plan.ego == "static" else conflict.ego_speed_kmh
                 pool = {plan.layout: members[plan.layout]} if plan.layout is not None else members
-                scenario = sample_conflict(pool, speed, config.sampler, rng)
+                check = window_check(config.simulation, seed, plan.index) if conflict.nlos_lead_s is not None else None
+                scenario = sample_conflict(pool, speed, config.sampler, rng, rejected=rejected, window=check)
         except ScenarioError as exc:
             error = exc
             continue
@@ -116,7 +123,8 @@ def sample_planned(plan: PlannedScenario, scenes: dict[str, SceneSpec | FamilySp
         family = scenes[source].family if isinstance(scenes[source], FamilySpec) else \
             ("testbed" if scenario.scene.layout is not None else "scene")
         return scenario, {"source": source, "name": scenario.scene.name, "family": family,
-                          "parameters": drawn[source][1] or {}, "hash": scene_hash(scenario.scene)}
+                          "parameters": drawn[source][1] or {}, "hash": scene_hash(scenario.scene),
+                          "rejected": dict(sorted(reasons.items()))}
     raise error
 
 
@@ -125,6 +133,7 @@ def simulate_scenario(
 ) -> tuple[dict, dict[str, np.ndarray]]:
     """Sample and simulate one scenario; returns the file's ``(meta, arrays)``."""
     scenario, scene_info = sample_planned(plan, scenes, config, seed)
+    rejected = scene_info.pop("rejected")
     sim = Simulator(scenario, config.simulation, seed=seed * 100_003 + plan.index)
     times = sim.frame_times()
     odo = odometry(sim.ego, times, config.simulation.odometry, np.random.default_rng([seed, plan.index, 2]))
@@ -212,6 +221,7 @@ def simulate_scenario(
         "layout": scene_info["source"],
         "family": scene_info["family"],
         "scene": scene_info,
+        "sampling": {"rejected": rejected},
         "seed": seed,
         "config_hash": config_hash(config, scenes),
         "project_version": __version__,

@@ -14,9 +14,26 @@ Times in seconds from the scenario's start; NaN where the event never happens in
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable
+
 import numpy as np
 
-__all__ = ["nlos_observed", "observation_times", "leads", "lead_summary"]
+from .geometry import cross2, mirror
+
+if TYPE_CHECKING:
+    from .radar import RadarConfig
+    from .scene import Reflectors
+    from .simulator import Simulator
+
+__all__ = ["nlos_observed", "observation_times", "leads", "lead_summary", "Window", "sight", "measure_window",
+           "reflected_paths", "window_limit", "window_check", "PRECHECK_MARGIN_DB"]
+
+#: How far (dB) above its mean a fluctuating return may rise: the link-budget pre-check keeps a
+#: scenario whose best reflected path falls short of the detection threshold by less than this
+#: (a Swerling I draw exceeds 10x its mean with probability e^-10).
+PRECHECK_MARGIN_DB = 10.0
 
 
 def nlos_observed(offsets: np.ndarray, instance: np.ndarray, order: np.ndarray, n_pedestrians: int) -> np.ndarray:
@@ -63,3 +80,152 @@ def lead_summary(lead: np.ndarray) -> dict:
     for name, q in (("median", 50), ("p10", 10), ("p90", 90)):
         out[name] = float(np.percentile(seen, q)) if len(seen) else float("nan")
     return out
+
+
+@dataclass(frozen=True)
+class Window:
+    """One pedestrian's NLOS window in one simulated scenario (s; NaN: never), its NLOS-observed
+    hidden frames, and how many frames the scenario has and how many were traced in full."""
+
+    t_first_nlos: float
+    t_emerge: float
+    lead: float
+    nlos_frames: int
+    frames: int
+    traced: int
+
+
+def sight(sim: Simulator, pedestrian: int) -> tuple[np.ndarray, np.ndarray]:
+    """(F,) each: whether the radar sees ``pedestrian`` directly (:meth:`Simulator.line_of_sight`)
+    and whether it stands within the radar's range (+1 m) in each frame of the scenario."""
+    times = sim.frame_times()
+    track = sim.pedestrians[pedestrian].trajectory
+    los = np.zeros(len(times), dtype=bool)
+    near = np.zeros(len(times), dtype=bool)
+    for k, t in enumerate(times):
+        position, yaw, _ = sim.ego.radar_state(t)
+        sc, occluder = sim.scatterers(t, position)
+        los[k] = sim.line_of_sight(position, yaw, sc, occluder)[pedestrian]
+        near[k] = np.linalg.norm(track.state(np.array(t))[0] - position[:2]) < sim.config.radar.max_range + 1.0
+    return los, near
+
+
+def measure_window(sim: Simulator, pedestrian: int, frame_rng: Callable[[int], np.random.Generator],
+                   known: tuple[np.ndarray, np.ndarray] | None = None) -> Window:
+    """The window of ``pedestrian`` in ``sim``'s scenario: its line of sight in every frame, then
+    the full radar chain (frame ``k`` drawn from ``frame_rng(k)``, as a dataset draws it) in the
+    frames before it emerges where it is within the radar's range; further away, or after it
+    emerged, nothing can change its window. ``known``: :func:`sight` of it, if already computed."""
+    times = sim.frame_times()
+    los, near = known if known is not None else sight(sim, pedestrian)
+    emerge = int(np.argmax(los)) if los.any() else len(times)
+    seen = np.zeros(len(times), dtype=bool)
+    traced = np.flatnonzero(near[:emerge])
+    for k in traced:
+        d = sim.frame(times[k], frame_rng(int(k))).detections
+        seen[k] = nlos_observed(np.array([0, len(d)]), d.instance, d.order, len(sim.pedestrians))[0, pedestrian]
+    first, emerged = observation_times(times, los[:, None], seen[:, None])
+    end = float(times[-1] + 1.0 / sim.config.radar.frame_rate_hz) if len(times) else 0.0
+    return Window(float(first[0]), float(emerged[0]), float(leads(first, emerged, end)[0]), int(seen.sum()), len(times),
+                  len(traced))
+
+
+def reflected_paths(radar_xy: np.ndarray, target_xy: np.ndarray, reflectors: Reflectors,
+                    gain: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every one-way path from the radar to the target by one or two specular reflections on the
+    (one-sided) reflectors, by the image method and without occlusion (an upper bound on what
+    the tracer finds), for T radar/target pairs (T, 2): length (T, n) m, the unit direction
+    (T, n, 2) from the radar to its first reflection point, and the product of the reflections'
+    power coefficients (T, n); paths that do not exist have length inf."""
+    p0, p1, nrm = reflectors.p0, reflectors.p1, reflectors.normal
+    r = np.asarray(radar_xy, float)[:, None, :]
+    q = np.asarray(target_xy, float)[:, None, :]
+
+    def front(x, k):  # (T, K) whether points x (T, 1 or K, 2) face reflectors k
+        return np.sum((x - p0[k]) * nrm[k], axis=-1) > 1e-9
+
+    def hit(a, b, k):  # where segment a -> b (T, K, 2) crosses reflector k: the point, and whether inside both
+        d, e = b - a, p1[k] - p0[k]
+        den = cross2(d, e)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = cross2(p0[k] - a, e) / den
+            u = cross2(p0[k] - a, d) / den
+        ok = (np.abs(den) > 1e-12) & (s > 1e-9) & (s < 1 - 1e-9) & (u >= 0) & (u <= 1)
+        return a + np.nan_to_num(s)[..., None] * d, ok
+
+    n = len(p0)
+    one = np.arange(n)
+    img1 = mirror(r, p0, nrm)  # T x n x 2
+    pt1, ok1 = hit(img1, np.broadcast_to(q, img1.shape), one)
+    ok1 &= front(r, one) & front(q, one)
+    len1 = np.where(ok1, np.linalg.norm(q - img1, axis=-1), np.inf)
+    # two reflections, on a then b: the radar's image across a, then that image across b
+    a, b = (m.ravel() for m in np.meshgrid(one, one, indexing="ij"))
+    keep = a != b
+    a, b = a[keep], b[keep]
+    img2 = mirror(img1[:, a], p0[b], nrm[b])
+    pt2b, okb = hit(img2, np.broadcast_to(q, img2.shape), b)
+    pt2a, oka = hit(img1[:, a], pt2b, a)
+    ok2 = okb & oka & front(r, a) & front(pt2b, a) & front(pt2a, b) & front(q, b)
+    len2 = np.where(ok2, np.linalg.norm(q - img2, axis=-1), np.inf)
+    first = np.concatenate([pt1, pt2a], axis=1) - r
+    unit = first / np.maximum(np.linalg.norm(first, axis=-1, keepdims=True), 1e-12)
+    g = np.concatenate([np.broadcast_to(gain, len1.shape), np.broadcast_to(gain[a] * gain[b], len2.shape)], axis=1)
+    return np.concatenate([len1, len2], axis=1), unit, g
+
+
+def window_limit(sim: Simulator, pedestrian: int, margin_db: float = PRECHECK_MARGIN_DB,
+                 known: tuple[np.ndarray, np.ndarray] | None = None) -> str | None:
+    """A cheap check, by geometry and link budget, of whether ``pedestrian`` can be NLOS-observed
+    at all in ``sim``'s scenario: None where it may be, else the limit that rules it out in every
+    frame before it emerges (:meth:`Simulator.line_of_sight`): ``"never hidden"``, ``"range"``,
+    ``"field of view"`` or ``"SNR"``. Optimistic in every respect, so that it never rules out a
+    window the simulation would find: the return leg arrives by one or two reflections
+    (:func:`reflected_paths`, no occlusion) inside the field of view, the outbound leg is the
+    straight line (the shortest and strongest there can be, full antenna gain), the whole body's
+    RCS, and ``margin_db`` for the fluctuation. ``known``: :func:`sight` of it, if already computed."""
+    times = sim.frame_times()
+    los, _ = known if known is not None else sight(sim, pedestrian)
+    emerge = int(np.argmax(los)) if los.any() else len(times)
+    if emerge == 0:
+        return "never hidden"
+    radar_cfg = sim.config.radar
+    states = [sim.ego.radar_state(t) for t in times[:emerge]]
+    radar_xy = np.array([s[0][:2] for s in states]).reshape(-1, 2)
+    yaw = np.array([s[1] for s in states])
+    target = sim.pedestrians[pedestrian].trajectory.state(times[:emerge])[0].reshape(-1, 2)
+    reflectors = sim.scene.reflectors
+    gain = sim.scene.material_params[reflectors.material_id, 0]
+    length, unit, g = reflected_paths(radar_xy, target, reflectors, gain)
+    direct = np.linalg.norm(target - radar_xy, axis=1)[:, None]
+    in_range = (length + direct) / 2 <= radar_cfg.max_range
+    if not in_range.any():
+        return "range"
+    az = np.arctan2(unit[..., 1], unit[..., 0]) - yaw[:, None]
+    inside = in_range & (np.abs(np.angle(np.exp(1j * az))) <= math.radians(radar_cfg.fov_deg))
+    if not inside.any():
+        return "field of view"
+    quality = np.where(inside, g / (length**2 * direct**2), 0.0).max()
+    rcs = 10 ** (sim.pedestrians[pedestrian].spec.rcs_dbsm / 10)
+    snr_db = 10 * math.log10(radar_cfg.snr_constant * rcs * quality)
+    return None if snr_db + margin_db >= radar_cfg.detection_snr_db else "SNR"
+
+
+def window_check(config, seed: int, index: int) -> Callable:
+    """What the sampler checks a conflict scenario's window with (``nlos_lead_s``): a function of
+    the scenario that gives the limit of :func:`window_limit` where the pre-check rules the window
+    out, else the :class:`Window` its conflict pedestrian has in the dataset scenario ``index`` of
+    ``seed`` (the same simulator and frame seeds as :func:`sim.generate.simulate_scenario`, so the
+    written file holds exactly this window). ``config``: the :class:`sim.simulator.SimulationConfig`."""
+    from .simulator import Simulator
+
+    def check(scenario) -> str | Window:
+        sim = Simulator(scenario, config, seed=seed * 100_003 + index)
+        i = scenario.conflict.pedestrian
+        seen = sight(sim, i)
+        limit = window_limit(sim, i, known=seen)
+        if limit is not None:
+            return limit
+        return measure_window(sim, i, lambda k: np.random.default_rng([seed, index, 1, k]), known=seen)
+
+    return check
