@@ -25,6 +25,7 @@ from sim.labels import N_CLASSES
 from sim.provenance import git_commit, versions
 from sim.scenario import PlannedScenario
 from sim.scene import BUILTIN_MATERIALS
+from sim.stats import window_report
 from sim.schema import ConfigError, Schema, spec, to_dict
 
 from .bench.config import BenchConfig
@@ -74,7 +75,9 @@ def _plan(cfg: SweepConfig, param: str) -> list[PlannedScenario]:
 def variant(param: str, value, family: FamilySpec, generation: GenerationConfig) -> tuple[FamilySpec, GenerationConfig]:
     """The family and generation configuration with ``param`` set to ``value``."""
     sampler = generation.sampler
-    if param == "ego_speed":
+    if param == "ego_speed" and sampler.conflict is not None:
+        sampler = dataclasses.replace(sampler, conflict=dataclasses.replace(sampler.conflict, ego_speed_kmh=float(value)))
+    elif param == "ego_speed":
         v = float(value)
         sampler = dataclasses.replace(sampler, ego_speed_mean_kmh=v, ego_speed_sd_kmh=0.0, ego_speed_min_kmh=v,
                                       ego_speed_max_kmh=max(v, 0.1))
@@ -104,10 +107,14 @@ def variant(param: str, value, family: FamilySpec, generation: GenerationConfig)
     return family, dataclasses.replace(generation, sampler=sampler)
 
 
-def _row(value, loc, early) -> dict:
-    """One value's figures: the method's and the baselines' localization, early detection and
-    point macro-F1, each with its interval."""
-    row: dict = {"value": value}
+def _row(value, loc, early, sequences) -> dict:
+    """One value's figures: the physical NLOS window of its scenarios (:func:`sim.stats.window_report`),
+    the method's and the baselines' localization, early detection and point macro-F1, each with
+    its interval."""
+    window = window_report(seq.extra["window"] for seq in sequences if "window" in seq.extra)
+    row: dict = {"value": value, "window.nlos_pedestrian_frames": window["nlos_pedestrian_frames"],
+                 "window.hidden_pedestrians": window["count"], "window.never_observed": window["never_observed"],
+                 "window.lead_median_s": window["median"], "window.lead_p10_s": window["p10"], "window.lead_p90_s": window["p90"]}
     for method in ("proposed", "scheiner", "park"):
         for ego in ("static", "dynamic"):
             r = loc.scores[method][ego]
@@ -178,9 +185,10 @@ def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: S
         sequences = open_dataset(data)
         loc = localize(model, tcfg, sequences, cfg.bench, lambda it, total, desc: wrap(it, total=total, desc=f"{param}={value} {desc}"),
                        cluster="scenario")
-        rows.append(_row(value, loc, loc.early))
+        rows.append(_row(value, loc, loc.early, sequences))
         r = loc.scores["proposed"]
-        log(f"{param} = {value}: NLOS recall {r['static']['nlos_recall']:.2f} static / {r['dynamic']['nlos_recall']:.2f} dynamic, "
+        log(f"{param} = {value}: {rows[-1]['window.nlos_pedestrian_frames']} NLOS pedestrian-frames, physical lead "
+            f"{rows[-1]['window.lead_median_s']:.2f} s (median), NLOS recall {r['static']['nlos_recall']:.2f} static / {r['dynamic']['nlos_recall']:.2f} dynamic, "
             f"NLOS error {r['static']['nlos_error_m']:.2f} / {r['dynamic']['nlos_error_m']:.2f} m, "
             f"macro-F1 {rows[-1]['proposed.all.macro_f1'].value:.3f}")
     columns = list(rows[0])

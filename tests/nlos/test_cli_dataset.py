@@ -126,3 +126,31 @@ def test_view_a_truncated_file_is_a_clean_error(dataset, capsys, tmp_path):
     bad.write_bytes(data[: len(data) // 2])
     assert main(["view", str(bad), "--out", str(tmp_path / "x.png")]) == 2
     assert str(bad) in capsys.readouterr().err
+
+
+def test_stats_reports_the_nlos_window_of_a_conflict_dataset(tmp_path, capsys):
+    import numpy as np
+
+    from sim.dataset import read_scenario
+    from sim.stats import HIDDEN_ROLES
+
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text("camera_enabled = false\n")
+    out = tmp_path / "conflicts"
+    # the plan's first three entries: two standing egos, then one driving at 10 km/h
+    assert main(["generate", "--out", str(out), "--scenarios", "3", "--config", str(cfg), "--scenes", str(SCENES / "b1.toml"),
+                 "--conflict", "cpta", "--ego-speed", "10"]) == 0
+    capsys.readouterr()
+    assert main(["stats", str(out), "--json"]) == 0
+    window = json.loads(capsys.readouterr().out)["nlos_window"]
+    assert set(window) == {"testbed @ 0 km/h", "testbed @ 10 km/h"}
+    assert window["testbed @ 0 km/h"]["scenarios"] == 2 and window["testbed @ 10 km/h"]["scenarios"] == 1
+    # the NLOS pedestrian-frames, counted again from the files' own flags
+    frames = 0
+    for path in sorted(out.glob("scenario_*.npz")):
+        with read_scenario(path) as f:
+            hidden = np.array([k in HIDDEN_ROLES for k in f.meta["pedestrian_kinds"]])
+            frames += int((f["ped_nlos_observed"] & ~f["ped_los"])[:, hidden].sum())
+    assert sum(w["nlos_pedestrian_frames"] for w in window.values()) == frames
+    assert main(["stats", str(out)]) == 0
+    assert "physical NLOS lead of the hidden pedestrians" in capsys.readouterr().out

@@ -47,6 +47,9 @@ def world(tmp_path_factory, tiny_dataset, tiny_train_toml):
     (root / "bad_gen.toml").write_text("[sampler]\nduration = -1\n")
     (root / "bad_train.toml").write_text("[model]\nquery = 'lidar'\n")
     (root / "bad_bench.toml").write_text("gate = 0\n")
+    (root / "bad_radar.toml").write_text("[radar]\nfov_deg = 120\n")
+    (root / "bad_conflict.toml").write_text("[sampler.conflict]\nkind = 'corner'\nimpact_fraction = [0.2, 1.5]\n")
+    (root / "bad_window.toml").write_text("[sampler.conflict]\nkind = 'corner'\nnlos_lead_s = [5.0, 2.0]\n")
     (root / "a_file").write_text("not a directory")
     for name, payload in {"garbage": b"\x80\x04garbage that is no pickle", "empty": b""}.items():
         (root / f"run_{name}").mkdir()
@@ -147,6 +150,19 @@ CASES = [
     (["evaluate", "--run", "{root}/adir.toml", "--data", "{root}/data"], 2, "best.pt: no checkpoint"),
     (["evaluate", "--run", "{root}/run_garbage", "--data", "{root}/data"], 2, "cannot be read as a checkpoint"),
     (["evaluate", "--run", "{root}/run_empty", "--data", "{root}/data"], 2, "empty, truncated or not a torch checkpoint"),
+    (GEN + ["--out", "{root}/new", "--conflict", "cpna", "--ego-speed", "5"], 2,
+     "field 'ego_speed_kmh': expected 0 (standing) or a speed in [10, 60] km/h for 'cpna', got 5.0"),
+    (GEN + ["--out", "{root}/new", "--conflict", "cpta", "--ego-speed", "30"], 2, "in [10, 20] km/h for 'cpta'"),
+    (GEN + ["--out", "{root}/new", "--conflict", "corner", "--ego-speed", "70"], 2, "--ego-speed: expected a finite number in [0.0, 60.0] km/h"),
+    (GEN + ["--out", "{root}/new", "--ego-speed", "30"], 2, "--ego-speed sets a conflict kind's speed: give --conflict KIND"),
+    (GEN + ["--out", "{root}/new", "--conflict", "cpxx"], 2, "invalid choice: 'cpxx'"),
+    (GEN + ["--out", "{root}/new", "--radar", "lrr"], 2, "unknown radar preset 'lrr'; presets: paper, mrr"),
+    (GEN + ["--out", "{root}/new", "--radar", "{root}/missing.toml"], 2, "missing.toml: file not found"),
+    (GEN + ["--out", "{root}/new", "--radar", "{root}/bad_radar.toml"], 2, "field 'radar.fov_deg': expected a value <= 90.0"),
+    (GEN + ["--out", "{root}/new", "--radar", "{root}/tiny_gen.toml"], 2, "expected a [radar] table"),
+    (["generate", "--out", "{root}/new", "--config", "{root}/bad_conflict.toml"], 2, "field 'sampler.conflict.impact_fraction[1]'"),
+    (["generate", "--out", "{root}/new", "--config", "{root}/bad_window.toml"], 2, "field 'sampler.conflict.nlos_lead_s': expected [low, high] with low <= high"),
+    (["bench", "--out", "{root}/bench", "--radar", "nope"], 2, "unknown radar preset 'nope'"),
     (["evaluate", "--run", "{root}/run_unsafe", "--data", "{root}/data"], 2, "holds objects other than tensors and plain values"),
     (["evaluate", "--run", "{root}/run_noconfig", "--data", "{root}/data"], 2, "field 'config' is missing"),
     (["evaluate", "--run", "{root}/run_badconfig", "--data", "{root}/data"], 2, "field 'epochs': expected an integer"),

@@ -71,7 +71,8 @@ def test_sweep_over_two_values_writes_a_row_each(tiny_dataset, tiny_config, tmp_
     rows = list(csv.DictReader(open(out / "sweep_ego_speed.csv")))
     assert [float(r["value"]) for r in rows] == [0.0, 20.0]
     assert {"proposed.dynamic.nlos_recall", "proposed.dynamic.nlos_recall ci95 low", "scheiner.static.los_error_m",
-            "proposed.all.macro_f1", "proposed.early_detection_s"} <= set(rows[0])
+            "proposed.all.macro_f1", "proposed.early_detection_s", "window.nlos_pedestrian_frames",
+            "window.lead_median_s", "window.never_observed"} <= set(rows[0])
     summary = json.loads((out / "sweep_ego_speed_run.json").read_text())
     assert summary["values"] == [0.0, 20.0] and len(summary["rows"]) == 2 and summary["git_commit"]
     for name in summary["figures"]:
@@ -84,6 +85,19 @@ def test_sweep_over_two_values_writes_a_row_each(tiny_dataset, tiny_config, tmp_
         assert metas[0]["scene"]["name"] == metas[1]["scene"]["name"]
         assert metas[0]["scenario"]["ego"]["speed_knots"] != metas[1]["scenario"]["ego"]["speed_knots"]
     assert "Sweep of ego_speed" in capsys.readouterr().out
+
+
+def test_a_speed_sweep_of_conflict_scenarios_sets_the_conflict_speed():
+    from nlos.sweep import variant
+    from sim.conflict import ConflictConfig
+    from sim.families import builtin_family
+    from sim.generate import GenerationConfig
+    from sim.scenario import SamplerConfig
+
+    base = GenerationConfig(sampler=SamplerConfig(conflict=ConflictConfig(kind="cpfa", ego_speed_kmh=30.0)))
+    _, gen = variant("ego_speed", 50.0, builtin_family("cross"), base)
+    assert gen.sampler.conflict.ego_speed_kmh == 50.0 and gen.sampler.conflict.kind == "cpfa"
+    assert gen.sampler.ego_speed_mean_kmh == base.sampler.ego_speed_mean_kmh  # the paper sampler's speeds are not used
 
 
 def test_an_unknown_sweep_parameter_is_one_line(tiny_dataset, tmp_path, capsys):

@@ -3,6 +3,8 @@ and the detections' own provenance."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -11,7 +13,7 @@ from sim.conflict import ConflictConfig
 from sim.generate import GenerationConfig, simulate_scenario
 from sim.scenario import PlannedScenario, SamplerConfig, ScenarioSpec
 from sim.simulator import SimulationConfig, Simulator
-from sim.window import lead_summary, leads, nlos_observed, observation_times
+from sim.window import lead_summary, leads, nlos_observed, observation_times, reflected_paths
 
 
 def test_nlos_observed_reads_instance_and_order_per_frame():
@@ -77,3 +79,78 @@ def test_nlos_observed_flags_follow_the_detections_provenance(conflict_file):
     assert a["ped_t_conflict"][0] == pytest.approx(c["time"]) and np.isnan(a["ped_t_conflict"][1:]).all()
     # the run ends before the would-be contact
     assert a["time"][-1] < c["contact_time"]
+
+
+def test_reflected_paths_by_the_image_method_by_hand():
+    from sim.scene import Reflectors
+
+    # two facing walls: y = 5 (facing down) and y = -5 (facing up), both from x = -10 to 10
+    refl = Reflectors(p0=np.array([[10.0, 5.0], [-10.0, -5.0]]), p1=np.array([[-10.0, 5.0], [10.0, -5.0]]),
+                      normal=np.array([[0.0, -1.0], [0.0, 1.0]]), zmin=np.zeros(2), zmax=np.full(2, 3.0),
+                      object_id=np.zeros(2, dtype=np.int64), material_id=np.zeros(2, dtype=np.int64))
+    length, unit, gain = reflected_paths(np.array([[0.0, 0.0]]), np.array([[4.0, 0.0]]), refl, np.array([0.5, 0.25]))
+    got = sorted(zip(length[0].round(6), gain[0]))
+    # one bounce off either wall: the image (0, +-10), sqrt(4^2 + 10^2); two bounces: the image
+    # across one wall then the other, (0, -+20): sqrt(4^2 + 20^2); a wall's own pair is no path
+    assert got == [(round(math.sqrt(116), 6), 0.25), (round(math.sqrt(116), 6), 0.5),
+                   (round(math.sqrt(416), 6), 0.125), (round(math.sqrt(416), 6), 0.125)]
+    # the first bounce off the upper wall is at (2, 5), seen from the radar
+    k = int(np.argmin(np.where(gain[0] == 0.5, length[0], np.inf)))
+    assert np.allclose(unit[0, k], np.array([2.0, 5.0]) / math.sqrt(29))
+
+
+def test_a_target_behind_a_reflector_has_no_path_through_it():
+    from sim.scene import Reflectors
+
+    refl = Reflectors(p0=np.array([[10.0, 5.0]]), p1=np.array([[-10.0, 5.0]]), normal=np.array([[0.0, -1.0]]),
+                      zmin=np.zeros(1), zmax=np.full(1, 3.0), object_id=np.zeros(1, dtype=np.int64),
+                      material_id=np.zeros(1, dtype=np.int64))
+    length, _, _ = reflected_paths(np.array([[0.0, 0.0]]), np.array([[4.0, 8.0]]), refl, np.array([0.5]))
+    assert np.isinf(length).all()  # the target is behind the one-sided face
+
+
+@pytest.mark.slow
+def test_the_precheck_never_rules_out_a_window_the_simulation_finds(b1, b2):
+    from sim.families import builtin_family, sample_member
+    from sim.radar import radar_preset
+    from sim.window import measure_window, window_limit
+
+    ruled, found = 0, 0
+    for i, (kind, speed) in enumerate([("corner", 0.0), ("cpta", 10.0), ("corner", 20.0), ("cpna", 30.0), ("cpnco", 20.0)]):
+        cfg = SamplerConfig(conflict=ConflictConfig(kind=kind, ego_speed_kmh=speed))
+        from sim.conflict import sample_conflict
+
+        rng = np.random.default_rng(i)
+        scenes = {"B1": b1.spec, "B2": b2.spec, "cross": sample_member(builtin_family("cross"), rng)[0]}
+        scenario = sample_conflict(scenes, speed, cfg, rng)
+        for preset in ("paper", "mrr"):
+            sim = Simulator(scenario, SimulationConfig(radar=radar_preset(preset)), seed=i)
+            limit = window_limit(sim, 0)
+            w = measure_window(sim, 0, lambda k: np.random.default_rng([i, k]))
+            found += w.nlos_frames > 0
+            if limit is not None:
+                ruled += 1
+                assert w.nlos_frames == 0, (kind, speed, preset, limit)
+    assert found >= 2  # the check was put to the test
+
+
+def test_nlos_lead_keeps_only_scenarios_whose_file_holds_that_window(b1):
+    cfg = GenerationConfig(sampler=SamplerConfig(conflict=ConflictConfig(kind="cpta", ego_speed_kmh=10.0, nlos_lead_s=(1.0, 8.0))),
+                           camera_enabled=False)
+    meta, a = simulate_scenario(PlannedScenario(3, "dynamic", "eval"), {"B1": b1.spec}, cfg, seed=1)
+    i = meta["scenario"]["conflict"]["pedestrian"]
+    lead = leads(a["ped_t_first_nlos"][i:i + 1], a["ped_t_emerge"][i:i + 1], a["time"][-1] + 0.1)[0]
+    assert 1.0 <= lead <= 8.0
+    assert isinstance(meta["sampling"]["rejected"], dict)
+
+
+def test_an_impossible_window_names_the_limit_and_the_largest_lead(b2):
+    from sim.scenario import ScenarioError
+
+    cfg = GenerationConfig(sampler=SamplerConfig(max_tries=4, conflict=ConflictConfig(kind="corner", ego_speed_kmh=60.0,
+                                                                                      nlos_lead_s=(3.0, 10.0))),
+                           camera_enabled=False)
+    with pytest.raises(ScenarioError) as info:
+        simulate_scenario(PlannedScenario(0, "dynamic", "eval"), {"B2": b2.spec}, cfg, seed=0)
+    msg = str(info.value)
+    assert "with an NLOS lead in [3, 10] s" in msg and "ruled out by range" in msg and "the largest lead found" in msg
