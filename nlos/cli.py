@@ -729,6 +729,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", type=_file, help="closed-loop configuration (TOML: ClosedLoopConfig fields: warning_ttc, "
                                                  "brake_margin, [tracker], [tracer], [env], ...)")
     p.add_argument("--out", type=_new_or_directory, default=Path("closedloop"), help="output directory (default: closedloop/)")
+    _radar_argument(p)
     _threads_argument(p)
     p.set_defaults(func=_cmd_closedloop, seed=None)
 

@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from nlos.cli import main
 
@@ -58,3 +59,16 @@ def test_python_dash_m_runs():
     res = subprocess.run([sys.executable, "-m", "nlos", "scene", str(SCENES / "b2.toml"), "--json"],
                          capture_output=True, text=True, cwd=ROOT, check=True)
     assert len(json.loads(res.stdout)["reflectors"]) > 20
+
+
+@pytest.mark.parametrize("argv", [["generate", "--out", "x"], ["sweep", "ego_speed", "--values", "10", "--run", "."],
+                                  ["closedloop"], ["bench"]])
+def test_every_simulating_command_takes_a_radar_preset_or_file(argv, tmp_path):
+    from nlos.cli import build_parser
+
+    args = build_parser().parse_args(argv + ["--radar", "mrr"])
+    assert args.radar.max_range == pytest.approx(64.0) and args.radar.fov_deg == 45.0
+    own = tmp_path / "radar.toml"
+    own.write_text("[radar]\nrange_bins = 512\n")
+    args = build_parser().parse_args(argv + ["--radar", str(own)])
+    assert args.radar.max_range == pytest.approx(512 * 0.07)
