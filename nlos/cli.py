@@ -141,14 +141,16 @@ def _with_radar(generation, radar):
 
 def _with_conflict(generation, kind: str | None, speed: float | None):
     """The generation configuration drawing ``kind`` conflict scenarios at ``speed`` km/h (None:
-    the configuration's own, or the kind's default speed)."""
-    from sim.conflict import ConflictConfig
+    the configuration's own, else the kind's default: 15 km/h for cpta, 30 for the others)."""
+    from sim.conflict import DEFAULT_SPEED_KMH, ConflictConfig
 
     if kind is None and speed is None:
         return generation
     base = generation.sampler.conflict
     if base is None and kind is None:
         raise ConfigError("--ego-speed sets a conflict kind's speed: give --conflict KIND (or a [sampler.conflict] table)")
+    if base is None and speed is None:
+        speed = DEFAULT_SPEED_KMH.get(kind)
     changes = {k: v for k, v in (("kind", kind), ("ego_speed_kmh", speed)) if v is not None}
     conflict = dataclasses.replace(base, **changes) if base is not None else ConflictConfig(**changes)
     return dataclasses.replace(generation, sampler=dataclasses.replace(generation.sampler, conflict=conflict))

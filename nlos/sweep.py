@@ -75,6 +75,9 @@ def _plan(cfg: SweepConfig, param: str) -> list[PlannedScenario]:
 def variant(param: str, value, family: FamilySpec, generation: GenerationConfig) -> tuple[FamilySpec, GenerationConfig]:
     """The family and generation configuration with ``param`` set to ``value``."""
     sampler = generation.sampler
+    if sampler.conflict is not None and param in ("pedestrians", "pedestrian_speed"):
+        raise ConfigError(f"the {param} sweep does not apply to conflict scenarios (one conflict pedestrian, its speed the "
+                          "protocol's); sweep it on the paper's scenarios")
     if param == "ego_speed" and sampler.conflict is not None:
         sampler = dataclasses.replace(sampler, conflict=dataclasses.replace(sampler.conflict, ego_speed_kmh=float(value)))
     elif param == "ego_speed":

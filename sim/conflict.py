@@ -48,8 +48,8 @@ if TYPE_CHECKING:
     from .scenario import SamplerConfig, ScenarioSpec
     from .scene import SceneSpec
 
-__all__ = ["CONFLICT_KINDS", "CROSSING_KINDS", "ConflictConfig", "Conflict", "Protocol", "PROTOCOL", "sample_conflict",
-           "bumper_crossing", "walk_time", "contact_time"]
+__all__ = ["CONFLICT_KINDS", "CROSSING_KINDS", "SPEED_RANGE", "TURN_SPEED_RANGE", "DEFAULT_SPEED_KMH", "ConflictConfig",
+           "Conflict", "Protocol", "PROTOCOL", "sample_conflict", "bumper_crossing", "walk_time", "contact_time"]
 
 #: Conflict kinds (see the module docstring).
 CONFLICT_KINDS = ("cpnco", "cpna", "cpfa", "corner", "cpta")
@@ -58,6 +58,8 @@ CROSSING_KINDS = ("cpna", "cpfa", "corner")
 #: Speeds (km/h) the protocol tests: the crossing cases and the turning case.
 SPEED_RANGE = (10.0, 60.0)
 TURN_SPEED_RANGE = (10.0, 20.0)
+#: A kind's speed (km/h) where none is given.
+DEFAULT_SPEED_KMH = {"cpta": 15.0}
 
 
 @dataclass(frozen=True)
@@ -165,33 +167,39 @@ def _left(u: np.ndarray) -> np.ndarray:
 def bumper_crossing(route: Route, front: float, lateral: float, point: np.ndarray, direction: np.ndarray,
                     step: float = 0.05) -> float | None:
     """Arc length (m, rear-axle reference) at which the point of the front bumper ``lateral`` metres
-    left of the centre line (``front`` m ahead of the reference) first reaches the line through
-    ``point`` along ``direction`` (2,); None if it never does."""
+    left of the centre line (``front`` m ahead of the reference) reaches the line through ``point``
+    along ``direction`` (2,), where it does so nearest ``point`` (a turning route may cross the
+    line's far extension too, on the road it comes from); None if it never does."""
     d = np.asarray(direction, float) / np.linalg.norm(direction)
     point = np.asarray(point, float)
 
-    def side(s: np.ndarray) -> np.ndarray:
+    def bumper(s: np.ndarray) -> np.ndarray:
         pos, heading, _ = route.evaluate(s)
         h = np.stack([np.cos(heading), np.sin(heading)], -1)
-        b = pos + front * h + lateral * _left(h)
-        rel = b - point
+        return pos + front * h + lateral * _left(h)
+
+    def side(s: np.ndarray) -> np.ndarray:
+        rel = bumper(s) - point
         return d[0] * rel[..., 1] - d[1] * rel[..., 0]
 
     s = np.append(np.arange(0.0, route.total_length, step), route.total_length)
     f = side(s)
     change = np.flatnonzero((f[:-1] == 0) | (np.sign(f[:-1]) != np.sign(f[1:])))
-    if not len(change):
-        return None
-    lo, hi = s[change[0]], s[change[0] + 1]
-    flo = f[change[0]]
-    for _ in range(50):  # bisection: the bracket holds one crossing
-        mid = 0.5 * (lo + hi)
-        fm = float(side(np.array(mid)))
-        if np.sign(fm) == np.sign(flo) and fm != 0:
-            lo, flo = mid, fm
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+    best, best_gap = None, np.inf
+    for c in change:
+        lo, hi, flo = s[c], s[c + 1], f[c]
+        for _ in range(50):  # bisection: the bracket holds one crossing
+            mid = 0.5 * (lo + hi)
+            fm = float(side(np.array(mid)))
+            if np.sign(fm) == np.sign(flo) and fm != 0:
+                lo, flo = mid, fm
+            else:
+                hi = mid
+        at = 0.5 * (lo + hi)
+        gap = float(np.linalg.norm(bumper(np.array(at)) - point))
+        if gap < best_gap:
+            best, best_gap = at, gap
+    return best
 
 
 def walk_time(distance: float, speed: float, accel_distance: float) -> float:
@@ -263,7 +271,8 @@ class _Course:
         """The pedestrian's waypoints before the impact point ``q``, ``length`` m of path from it."""
         if self.corner is None:
             return [q - length * self.direction]
-        if float((q - self.corner) @ self.direction) < 0.5:
+        # on the crossing's straight part, past the rounding of the corner (0.8 m radius, 90 deg)
+        if float((q - self.corner) @ self.direction) < 1.0:
             raise _Unplaceable("the impact point lies behind the pedestrian's crossing start")
         along = length - float(np.linalg.norm(q - self.corner))
         if along < 0.5:
@@ -563,9 +572,11 @@ def sample_conflict(scenes: dict[str, SceneSpec], speed_kmh: float, cfg: Sampler
     limits: dict[str, int] = {}
     best = float("nan")
     last = ""
-    for _ in range(cfg.max_tries):
+    tries = 0
+    for tries in range(1, cfg.max_tries + 1):
         pool = [n for n in names if n not in unsuitable]
         if not pool:
+            tries -= 1
             break
         name = pool[int(rng.integers(len(pool)))]
         try:
@@ -597,8 +608,10 @@ def sample_conflict(scenes: dict[str, SceneSpec], speed_kmh: float, cfg: Sampler
     why = f"the last one failed: {last}"
     if cc.nlos_lead_s is not None:
         ruled = ", ".join(f"{k} {n}" for k, n in sorted(limits.items(), key=lambda kv: -kv[1])) or "none"
-        why += (f"; the NLOS window was ruled out by {ruled} (of {cfg.max_tries} tries); the largest lead found: "
+        why += (f"; the NLOS window was ruled out by {ruled} (of {tries} tries); the largest lead found: "
                 + ("none observed" if math.isnan(best) else f"{best:.1f} s"))
+    if unsuitable and len(unsuitable) == len(names):
+        why += " (every scene was ruled out for this kind)"
     raise ScenarioError(f"scenes {where}: no valid {cc.kind} scenario at {speed_kmh:g} km/h "
                         f"{'with an NLOS lead in [%g, %g] s ' % cc.nlos_lead_s if cc.nlos_lead_s else ''}"
-                        f"in {cfg.max_tries} tries; {why}")
+                        f"in {tries} tries; {why}")

@@ -28,12 +28,15 @@ if TYPE_CHECKING:
     from .simulator import Simulator
 
 __all__ = ["nlos_observed", "observation_times", "leads", "lead_summary", "Window", "sight", "measure_window",
-           "reflected_paths", "window_limit", "window_check", "PRECHECK_MARGIN_DB"]
+           "reflected_paths", "window_limit", "window_check", "PRECHECK_MARGIN_DB", "BODY_REACH"]
 
 #: How far (dB) above its mean a fluctuating return may rise: the link-budget pre-check keeps a
 #: scenario whose best reflected path falls short of the detection threshold by less than this
 #: (a Swerling I draw exceeds 10x its mean with probability e^-10).
 PRECHECK_MARGIN_DB = 10.0
+#: How far (m) a body's scatter points reach from its hip centre, with room to spare: the
+#: pre-check tests the centre and widens every test by this much.
+BODY_REACH = 0.6
 
 
 def nlos_observed(offsets: np.ndarray, instance: np.ndarray, order: np.ndarray, n_pedestrians: int) -> np.ndarray:
@@ -130,13 +133,15 @@ def measure_window(sim: Simulator, pedestrian: int, frame_rng: Callable[[int], n
                   len(traced))
 
 
-def reflected_paths(radar_xy: np.ndarray, target_xy: np.ndarray, reflectors: Reflectors,
-                    gain: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def reflected_paths(radar_xy: np.ndarray, target_xy: np.ndarray, reflectors: Reflectors, gain: np.ndarray,
+                    slack: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every one-way path from the radar to the target by one or two specular reflections on the
     (one-sided) reflectors, by the image method and without occlusion (an upper bound on what
     the tracer finds), for T radar/target pairs (T, 2): length (T, n) m, the unit direction
     (T, n, 2) from the radar to its first reflection point, and the product of the reflections'
-    power coefficients (T, n); paths that do not exist have length inf."""
+    power coefficients (T, n); paths that do not exist have length inf. ``slack`` (m) lengthens
+    every reflector at both ends: a body's other points reflect where its centre's path misses
+    the wall's end."""
     p0, p1, nrm = reflectors.p0, reflectors.p1, reflectors.normal
     r = np.asarray(radar_xy, float)[:, None, :]
     q = np.asarray(target_xy, float)[:, None, :]
@@ -144,13 +149,15 @@ def reflected_paths(radar_xy: np.ndarray, target_xy: np.ndarray, reflectors: Ref
     def front(x, k):  # (T, K) whether points x (T, 1 or K, 2) face reflectors k
         return np.sum((x - p0[k]) * nrm[k], axis=-1) > 1e-9
 
+    extra = slack / np.maximum(np.linalg.norm(p1 - p0, axis=1), 1e-12)
+
     def hit(a, b, k):  # where segment a -> b (T, K, 2) crosses reflector k: the point, and whether inside both
         d, e = b - a, p1[k] - p0[k]
         den = cross2(d, e)
         with np.errstate(divide="ignore", invalid="ignore"):
             s = cross2(p0[k] - a, e) / den
             u = cross2(p0[k] - a, d) / den
-        ok = (np.abs(den) > 1e-12) & (s > 1e-9) & (s < 1 - 1e-9) & (u >= 0) & (u <= 1)
+        ok = (np.abs(den) > 1e-12) & (s > 1e-9) & (s < 1 - 1e-9) & (u >= -extra[k]) & (u <= 1 + extra[k])
         return a + np.nan_to_num(s)[..., None] * d, ok
 
     n = len(p0)
@@ -183,7 +190,9 @@ def window_limit(sim: Simulator, pedestrian: int, margin_db: float = PRECHECK_MA
     window the simulation would find: the return leg arrives by one or two reflections
     (:func:`reflected_paths`, no occlusion) inside the field of view, the outbound leg is the
     straight line (the shortest and strongest there can be, full antenna gain), the whole body's
-    RCS, and ``margin_db`` for the fluctuation. ``known``: :func:`sight` of it, if already computed."""
+    RCS, and ``margin_db`` for the fluctuation; the body is its hip centre give or take
+    :data:`BODY_REACH` (reflectors that long more at each end, ranges that much shorter, arrival
+    angles by as much as that offset turns them). ``known``: :func:`sight` of it, if already computed."""
     times = sim.frame_times()
     los, _ = known if known is not None else sight(sim, pedestrian)
     emerge = int(np.argmax(los)) if los.any() else len(times)
@@ -196,13 +205,15 @@ def window_limit(sim: Simulator, pedestrian: int, margin_db: float = PRECHECK_MA
     target = sim.pedestrians[pedestrian].trajectory.state(times[:emerge])[0].reshape(-1, 2)
     reflectors = sim.scene.reflectors
     gain = sim.scene.material_params[reflectors.material_id, 0]
-    length, unit, g = reflected_paths(radar_xy, target, reflectors, gain)
+    length, unit, g = reflected_paths(radar_xy, target, reflectors, gain, slack=BODY_REACH)
     direct = np.linalg.norm(target - radar_xy, axis=1)[:, None]
-    in_range = (length + direct) / 2 <= radar_cfg.max_range
+    in_range = (length + direct) / 2 - BODY_REACH <= radar_cfg.max_range
     if not in_range.any():
         return "range"
     az = np.arctan2(unit[..., 1], unit[..., 0]) - yaw[:, None]
-    inside = in_range & (np.abs(np.angle(np.exp(1j * az))) <= math.radians(radar_cfg.fov_deg))
+    # a point BODY_REACH off the centre moves the first reflection by about as much along the wall
+    turn = np.arcsin(np.clip(BODY_REACH / np.maximum(length, 1e-9), 0.0, 1.0)) * 2
+    inside = in_range & (np.abs(np.angle(np.exp(1j * az))) <= math.radians(radar_cfg.fov_deg) + turn)
     if not inside.any():
         return "field of view"
     quality = np.where(inside, g / (length**2 * direct**2), 0.0).max()

@@ -7,6 +7,7 @@ import json
 import pytest
 
 from nlos.cli import main
+from sim.schema import ConfigError
 
 
 
@@ -98,6 +99,16 @@ def test_a_speed_sweep_of_conflict_scenarios_sets_the_conflict_speed():
     _, gen = variant("ego_speed", 50.0, builtin_family("cross"), base)
     assert gen.sampler.conflict.ego_speed_kmh == 50.0 and gen.sampler.conflict.kind == "cpfa"
     assert gen.sampler.ego_speed_mean_kmh == base.sampler.ego_speed_mean_kmh  # the paper sampler's speeds are not used
+    with pytest.raises(ConfigError, match="does not apply to conflict scenarios"):
+        variant("pedestrians", 2, builtin_family("cross"), base)
+
+
+def test_the_turning_case_without_a_speed_takes_its_own_default():
+    from nlos.cli import _with_conflict
+    from sim.generate import GenerationConfig
+
+    assert _with_conflict(GenerationConfig(), "cpta", None).sampler.conflict.ego_speed_kmh == 15.0
+    assert _with_conflict(GenerationConfig(), "cpna", None).sampler.conflict.ego_speed_kmh == 30.0
 
 
 def test_an_unknown_sweep_parameter_is_one_line(tiny_dataset, tmp_path, capsys):

@@ -45,6 +45,15 @@ def test_bumper_crossing_of_a_straight_route_by_hand():
     assert bumper_crossing(route, 3.6, 0.0, np.array([200.0, 0.0]), np.array([0.0, 1.0])) is None
 
 
+def test_bumper_crossing_takes_the_crossing_nearest_the_path_on_a_sharp_turn():
+    # 20 m along +x, then a sharp 135 deg turn into (-1, 1); the pedestrian's line crosses that
+    # branch 5 m in, square to it, and its extension also crosses the approach at x = -7.07
+    route = Route.from_waypoints(np.array([[-20.0, 0.0], [0.0, 0.0], [-20.0, 20.0]]))
+    point = 5.0 * np.array([-1.0, 1.0]) / math.sqrt(2)
+    s = bumper_crossing(route, 0.0, 0.0, point, np.array([1.0, 1.0]))
+    assert s == pytest.approx(25.0, abs=1e-6)
+
+
 def test_walk_time_and_the_accelerating_pedestrian_agree_by_hand():
     v, g = 5 / 3.6, 1.0
     # 1 m at a constant acceleration v^2 / 2G takes 2G / v; the rest at v
