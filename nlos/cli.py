@@ -132,11 +132,12 @@ def _radar(text: str):
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _with_radar(generation, radar):
-    """The generation configuration with the simulated radar replaced (None: as it is)."""
+def _with_radar(config, radar):
+    """A configuration with a ``simulation`` table (generation, environment) with the simulated
+    radar replaced (None: as it is)."""
     if radar is None:
-        return generation
-    return dataclasses.replace(generation, simulation=dataclasses.replace(generation.simulation, radar=radar))
+        return config
+    return dataclasses.replace(config, simulation=dataclasses.replace(config.simulation, radar=radar))
 
 
 def _with_conflict(generation, kind: str | None, speed: float | None):
@@ -543,8 +544,7 @@ def _cmd_closedloop(args: argparse.Namespace) -> int:
                                                          ("scenarios", args.scenarios), ("seed", args.seed),
                                                          ("policies", tuple(args.policies) if args.policies else None))
                                       if v is not None})
-    if args.radar is not None:
-        cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, simulation=dataclasses.replace(cfg.env.simulation, radar=args.radar)))
+    cfg = dataclasses.replace(cfg, env=_with_radar(cfg.env, args.radar))
     result = run_closed_loop(args.run, args.out, cfg, scenes=args.scenes, families=tuple(args.family or ()),
                              progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, unit="policy x speed"))
     print((Path(args.out) / "closed_loop.md").read_text())

@@ -227,12 +227,6 @@ def contact_time(ego: EgoSpec, pedestrian: PedestrianSpec, radius: float, horizo
 # --- placement -------------------------------------------------------------------------------------
 
 
-def _along(fs: FreeSpace, k: int, distance: float, lateral: float) -> np.ndarray:
-    a = fs.arms[k]
-    u = np.asarray(a.direction)
-    return np.asarray(a.origin) + distance * u + lateral * _left(u)
-
-
 def _through_pairs(fs: FreeSpace) -> list[tuple[int, int]]:
     """(entry, exit) arms the ego drives straight through by (a turn of less than 25 deg)."""
     return [(i, j) for i in range(len(fs.arms)) for j in range(len(fs.arms))
@@ -309,7 +303,7 @@ def _straight_course(fs: FreeSpace, kind: str, ego: EgoSpec, far: float, rng: np
     # in the half of the side street nearer the ego's approach: the corner building there hides it
     toward = 1.0 if float(_left(np.asarray(arm.direction)) @ np.asarray(fs.arms[entry].direction)) > 0 else -1.0
     lateral = toward * float(rng.uniform(0.0, 1.0)) * max(0.0, arm.width / 2 - 0.6)
-    return _Course(route, points, radius, _along(fs, k, fs.mouth(k), lateral), -np.asarray(arm.direction))
+    return _Course(route, points, radius, fs.along(k, fs.mouth(k), lateral), -np.asarray(arm.direction))
 
 
 def _parked_course(fs: FreeSpace, spec_: SceneSpec, ego: EgoSpec, far: float, rng: np.random.Generator) -> _Course:
@@ -379,13 +373,7 @@ def _turning_course(fs: FreeSpace, ego: EgoSpec, speed: float, cfg: ConflictConf
     toward = 1.0 if float(n @ np.asarray(fs.arms[0].direction)) > 0 else -1.0
     side = toward * (arm.width / 2 - 0.6)
     cross = fs.mouth(k) + float(rng.uniform(1.0, 4.0))
-    return _Course(route, points, r, _along(fs, k, cross, 0.0), -toward * n, corner=_along(fs, k, cross, side), sidewalk=u)
-
-
-def _walk_end(fs: FreeSpace, start: np.ndarray, end: np.ndarray, radius: float) -> np.ndarray:
-    length = float(np.linalg.norm(end - start))
-    clear = fs.clear_length(start, end, radius + 0.05)
-    return end if clear >= length else start + (end - start) * clear / length
+    return _Course(route, points, r, fs.along(k, cross, 0.0), -toward * n, corner=fs.along(k, cross, side), sidewalk=u)
 
 
 def _background(fs: FreeSpace, duration: float, cfg: SamplerConfig, rng: np.random.Generator) -> PedestrianSpec:
@@ -399,8 +387,8 @@ def _background(fs: FreeSpace, duration: float, cfg: SamplerConfig, rng: np.rand
         raise _Unplaceable("an arm too short for a background pedestrian")
     a = float(rng.uniform(lo, hi))
     b = float(np.clip(a + rng.choice([-1.0, 1.0]) * speed * duration, lo, hi))
-    start = _along(fs, k, a, lateral)
-    end = _walk_end(fs, start, _along(fs, k, b, lateral), cfg.pedestrian_radius)
+    start = fs.along(k, a, lateral)
+    end = fs.walk_end(start, fs.along(k, b, lateral), cfg.pedestrian_radius + 0.05)
     if fs.in_solid(start[None], cfg.pedestrian_radius + 0.05)[0] or np.linalg.norm(end - start) < 1.0:
         raise _Unplaceable("a background pedestrian has no sidewalk to walk")
     return PedestrianSpec(waypoints=(tuple(map(float, start)), tuple(map(float, end))), speed=speed,
@@ -463,7 +451,7 @@ def _place(spec_: SceneSpec, speed_kmh: float, cfg: SamplerConfig, rng: np.rando
     if walk_len <= 0.5:
         raise _Unplaceable("the pedestrian would start at its impact point")
     lead = course.lead(q, walk_len)
-    end = _walk_end(fs, q, q + 40.0 * course.direction, cfg.pedestrian_radius)
+    end = fs.walk_end(q, q + 40.0 * course.direction, cfg.pedestrian_radius + 0.05)
     waypoints = [*lead, q + 0.5 * course.direction] if np.linalg.norm(end - q) < 0.5 else [*lead, end]
     speed = (proto.speed_kmh / 3.6) if proto.speed_kmh is not None else float(rng.uniform(*cfg.pedestrian_speed))
     child = proto.child

@@ -153,6 +153,19 @@ class FreeSpace:
                 reach = max(reach, other.width / 2 / s)
         return min(reach, self.arms[arm].length / 2)
 
+    def along(self, arm: int, distance: float, lateral: float) -> np.ndarray:
+        """The point (2,) ``distance`` (m) from the junction centre along ``arm``, ``lateral`` (m) to its left."""
+        a = self.arms[arm]
+        u = np.asarray(a.direction)
+        return np.asarray(a.origin) + distance * u + lateral * np.array([-u[1], u[0]])
+
+    def walk_end(self, start: np.ndarray, end: np.ndarray, radius: float) -> np.ndarray:
+        """Where a disc of ``radius`` (m) walking from ``start`` towards ``end`` (2,) stops: ``end``,
+        or short of the first solid (:meth:`clear_length`)."""
+        length = float(np.linalg.norm(end - start))
+        clear = self.clear_length(start, end, radius)
+        return end if clear >= length else start + (end - start) * clear / length
+
     def clear_length(self, start: np.ndarray, end: np.ndarray, radius: float, step: float = 0.25) -> float:
         """How far (m) a disc of ``radius`` moves from ``start`` towards ``end`` (2,) before it
         touches a solid (the whole distance when it never does), to ``step``."""

@@ -162,8 +162,9 @@ def simulate_scenario(
     n_ped = len(scenario.pedestrians)
     refl = sim.scene.reflectors
     offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    instance, order = cat("instance"), cat("order")
     los = np.array([f.pedestrians.los for f in frames], dtype=bool).reshape(-1, n_ped)
-    observed = nlos_observed(offsets, cat("instance"), cat("order"), n_ped)
+    observed = nlos_observed(offsets, instance, order, n_ped)
     t_first, t_emerge = observation_times(times, los, observed)
     t_conflict = np.full(n_ped, np.nan)
     if scenario.conflict is not None:
@@ -177,13 +178,13 @@ def simulate_scenario(
         "radar_offsets": offsets,
         "radar_points": cat("points"),
         "radar_label": cat("label"),
-        "radar_order": cat("order"),
+        "radar_order": order,
         "radar_kind": cat("kind"),
         "radar_chain_object": cat("chain_object"),
         "radar_chain_reflector": cat("chain_reflector"),
         "radar_chain_point": cat("chain_point"),
         "radar_scatterer": cat("scatterer_position"),
-        "radar_instance": cat("instance"),
+        "radar_instance": instance,
         "radar_n_merged": cat("n_merged"),
         "ped_position": np.array([f.pedestrians.position for f in frames], dtype=np.float32).reshape(-1, n_ped, 2),
         "ped_velocity": np.array([f.pedestrians.velocity for f in frames], dtype=np.float32).reshape(-1, n_ped, 2),

@@ -313,13 +313,6 @@ class _Ego:
     cruise: float
 
 
-def _along(fs: FreeSpace, k: int, distance: float, lateral: float) -> np.ndarray:
-    """The point ``distance`` (m) from the centre along arm ``k``, ``lateral`` (m) to its left."""
-    a = fs.arms[k]
-    u = np.asarray(a.direction)
-    return np.asarray(a.origin) + distance * u + lateral * np.array([-u[1], u[0]])
-
-
 def _ego(fs: FreeSpace, kind: str, cfg: SamplerConfig, rng: np.random.Generator) -> _Ego:
     """A static ego waiting before the junction, or one driving in along the approach lane and
     out by an open arm: straight on where the road continues (or turning right), else turning left or
@@ -453,13 +446,13 @@ def _pedestrian(kind: str, fs: FreeSpace, ego: _Ego, emerge_window: tuple[float,
         lateral = float(rng.uniform(-1, 1)) * max(0.0, arm.width / 2 - 0.8)
         mouth = fs.mouth(k)
         # how deep into the branch the walk is clear of solids (a far wall at an angle cuts it short)
-        deepest = mouth + fs.clear_length(_along(fs, k, mouth, lateral), _along(fs, k, arm.length - 1.0, lateral),
+        deepest = mouth + fs.clear_length(fs.along(k, mouth, lateral), fs.along(k, arm.length - 1.0, lateral),
                                           cfg.pedestrian_radius + 0.05)
         # the nearest start the walls hide from the radar, and the earliest emergence it allows
         candidates = mouth + np.arange(0.25, deepest - mouth, 0.25)
         if not len(candidates):
             raise _Unplaceable(f"a solid closes the branch a {kind} pedestrian would come from")
-        hidden = fs.nlos(_radar_xy(ego.spec, np.array(0.0)), np.stack([_along(fs, k, d, lateral) for d in candidates]))
+        hidden = fs.nlos(_radar_xy(ego.spec, np.array(0.0)), np.stack([fs.along(k, d, lateral) for d in candidates]))
         if not hidden.any():
             raise _Unplaceable(f"no start in the branch hides a {kind} pedestrian from the radar")
         first_hidden = float(candidates[np.argmax(hidden)]) + 0.3
@@ -470,22 +463,23 @@ def _pedestrian(kind: str, fs: FreeSpace, ego: _Ego, emerge_window: tuple[float,
             # further than the branch: wait at its end so that the pedestrian still steps out on time
             start_time = (distance - deepest) / speed
             distance = deepest
-        start = _along(fs, k, distance, lateral)
+        start = fs.along(k, distance, lateral)
         if not fs.nlos(_radar_xy(ego.spec, np.array(0.0)), start[None])[0]:
             raise _Unplaceable(f"a hidden pedestrian ({kind}) would start in the radar's line of sight")
         opposite = _opposite(fs, k)
         if opposite is not None and rng.random() < cfg.crossing_share:  # cross into the opposite branch
-            route = (start, _walk_end(fs, start, _along(fs, k, -(fs.arms[opposite].length - 1.0), lateral), cfg))
+            far_end = fs.along(k, -(fs.arms[opposite].length - 1.0), lateral)
+            route = (start, fs.walk_end(start, far_end, cfg.pedestrian_radius + 0.05))
         else:  # turn into the ego road, towards the ego
             u0 = np.asarray(fs.arms[0].direction)
             n0 = np.array([-u0[1], u0[0]])
             uk = np.asarray(arm.direction)
             lane = -float(rng.uniform(inner, half))
             # where the pedestrian's line crosses that lateral position of the ego road
-            base = _along(fs, k, 0.0, lateral)
+            base = fs.along(k, 0.0, lateral)
             s = (lane - float((base - np.asarray(fs.arms[0].origin)) @ n0)) / float(uk @ n0)
             corner = base + s * uk
-            end = _along(fs, 0, min(fs.arms[0].length - 1.0, ego.start + 10.0), lane)
+            end = fs.along(0, min(fs.arms[0].length - 1.0, ego.start + 10.0), lane)
             route = (start, corner, end)
         return PedestrianSpec(waypoints=tuple(tuple(float(v) for v in p) for p in route), speed=speed, start_time=start_time,
                               gait_phase=phase, height=height, rcs_dbsm=rcs)
@@ -496,21 +490,15 @@ def _pedestrian(kind: str, fs: FreeSpace, ego: _Ego, emerge_window: tuple[float,
     near = max(near, far + 1.0)
     if kind == "los_approach":
         lateral = -float(rng.uniform(inner, half))
-        route = (_along(fs, 0, far, lateral), _along(fs, 0, min(fs.arms[0].length - 1.0, ego.start + 15.0), lateral))
+        route = (fs.along(0, far, lateral), fs.along(0, min(fs.arms[0].length - 1.0, ego.start + 15.0), lateral))
     else:
         lateral = float(rng.uniform(-half, half))
         k = _side_arm(fs, lateral > 0)
-        corner = _along(fs, 0, 0.0, lateral)
-        route = (_along(fs, 0, near, lateral), corner, _walk_end(fs, corner, _along(fs, k, fs.arms[k].length - 1.0, 0.0), cfg))
+        corner = fs.along(0, 0.0, lateral)
+        branch_end = fs.along(k, fs.arms[k].length - 1.0, 0.0)
+        route = (fs.along(0, near, lateral), corner, fs.walk_end(corner, branch_end, cfg.pedestrian_radius + 0.05))
     return PedestrianSpec(waypoints=tuple(tuple(float(v) for v in p) for p in route), speed=speed, gait_phase=phase,
                           height=height, rcs_dbsm=rcs)
-
-
-def _walk_end(fs: FreeSpace, start: np.ndarray, end: np.ndarray, cfg: SamplerConfig) -> np.ndarray:
-    """Where a walk from ``start`` towards ``end`` stops: ``end``, or short of the first solid."""
-    length = float(np.linalg.norm(end - start))
-    clear = fs.clear_length(start, end, cfg.pedestrian_radius + 0.05)
-    return end if clear >= length else start + (end - start) * clear / length
 
 
 def _pedestrians(kinds: list[str], fs: FreeSpace, ego: _Ego, emerge: tuple[float, float], cfg: SamplerConfig,

@@ -23,13 +23,14 @@ from typing import Iterable
 
 import numpy as np
 
+from .conflict import CONFLICT_KINDS
 from .geometry import crosses_any, to_world
 
 __all__ = ["PAPER", "BIN", "Recording", "surface_metrics", "realism_report", "HIDDEN_ROLES", "window_report"]
 
 #: Pedestrian roles that start hidden and whose NLOS window the report measures: the paper
 #: sampler's hidden roles and every conflict kind (background and line-of-sight roles are left out).
-HIDDEN_ROLES = ("nlos_left", "nlos_right", "cpnco", "cpna", "cpfa", "corner", "cpta")
+HIDDEN_ROLES = ("nlos_left", "nlos_right", *CONFLICT_KINDS)
 
 #: The paper's real-data figures (supp. Tables 3 and 5; 2,853,228 points over 12,539 frames).
 PAPER = {
