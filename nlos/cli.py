@@ -521,8 +521,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.param not in PARAMETERS:
         raise ConfigError(f"unknown sweep parameter {args.param!r}; expected one of {', '.join(PARAMETERS)}")
     cfg = load_over(SweepConfig, SweepConfig(), args.config)
-    cfg = dataclasses.replace(cfg, **{k: v for k, v in (("scenarios", args.scenarios), ("seed", args.seed),
-                                                         ("workers", args.workers)) if v is not None})
+    cfg = dataclasses.replace(cfg, **{k: v for k, v in (("scenarios", args.scenarios), ("seed", args.seed), ("workers", args.workers),
+                                                         ("min_nlos_frames", args.min_nlos_frames),
+                                                         ("max_scenarios", args.max_scenarios)) if v is not None})
     cfg = dataclasses.replace(cfg, generation=_with_conflict(_with_radar(cfg.generation, args.radar), args.conflict, None))
     result = run_sweep(args.param, args.values, args.run, args.out, cfg, family=args.family,
                        progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=desc.startswith("sweep")),
@@ -704,8 +705,12 @@ def build_parser() -> argparse.ArgumentParser:
                                  "pedestrian_speed (m/s), pedestrians (count) or clutter (x the default)")
     p.add_argument("--values", nargs="+", required=True, help="the values to generate and score")
     p.add_argument("--run", type=_directory, required=True, help="a trained run (nlos train, or OUT/runs/proposed of nlos bench)")
-    p.add_argument("--family", default="t_junction", help="the junction family (built-in name or .toml; default t_junction)")
+    p.add_argument("--family", nargs="+", default=["t_junction"], metavar="NAME",
+                   help="junction families (built-in names or .toml; several: each scenario draws from all; default t_junction)")
     p.add_argument("--scenarios", type=_integer(1), help="scenarios per value (default 8)")
+    p.add_argument("--min-nlos-frames", type=_integer(0), metavar="N",
+                   help="grow each value's scenarios until they hold N NLOS pedestrian-frames (up to --max-scenarios)")
+    p.add_argument("--max-scenarios", type=_integer(1), metavar="N", help="with --min-nlos-frames: at most N scenarios per value (default 400)")
     _seed_argument(p, "seed of the scenarios, the same at every value (default 0)")
     p.add_argument("--workers", type=_integer(1, 256), help="worker processes for the generation")
     p.add_argument("--config", type=_file, help="sweep configuration (TOML: SweepConfig fields: [generation], [bench], ego, ...)")

@@ -2,7 +2,9 @@
 scored with a trained run (the physics-guided tracer and the geometric baselines).
 
 For every value, ``OUT/data/<param>=<value>`` holds the scenarios (scenario ``i`` draws the same
-random numbers at every value, so only the swept parameter differs), and the run scores them:
+random numbers at every value, so only the swept parameter differs; with ``min_nlos_frames`` a
+value grows past the others until its scenarios hold that many NLOS pedestrian-frames), and the
+run scores them, next to the physical NLOS window of the value's scenarios:
 LOS/NLOS error, NLOS recall, false positives per frame, early detection and point macro-F1, each
 with a 95 % bootstrap interval over scenarios. ``OUT/sweep_<param>.md``, ``.csv`` and ``.json`` hold
 one row per value, ``OUT/sweep_<param>_run.json`` adds the configuration, commit and versions, and
@@ -13,9 +15,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -23,10 +26,10 @@ from sim.families import FamilySpec, builtin_family, load_family
 from sim.generate import GenerationConfig, generate
 from sim.labels import N_CLASSES
 from sim.provenance import git_commit, versions
-from sim.scenario import PlannedScenario
+from sim.scenario import EgoCycle
 from sim.scene import BUILTIN_MATERIALS
 from sim.stats import window_report
-from sim.schema import ConfigError, Schema, spec, to_dict
+from sim.schema import ConfigError, FieldError, Schema, spec, to_dict
 
 from .bench.config import BenchConfig
 from .bench.localize import localize
@@ -54,22 +57,43 @@ METRICS = ("los_error_m", "nlos_error_m", "nlos_recall", "false_positives_per_fr
 
 @dataclass(frozen=True)
 class SweepConfig(Schema):
-    """``scenarios`` per value (alternately ego-static and ego-dynamic, or all of ``ego``);
+    """``scenarios`` per value (alternately ego-static and ego-dynamic, or all of ``ego``); with
+    ``min_nlos_frames``, a value's scenarios grow past ``scenarios`` until they hold that many
+    NLOS pedestrian-frames (:func:`sim.stats.window_report`) or reach ``max_scenarios``;
     ``bench``: how frames are localized and scored (gate, ``min_points``, tracer and baselines)."""
 
     scenarios: int = spec(8, min=1, max=100_000)
+    min_nlos_frames: int = spec(0, min=0, max=10_000_000)
+    max_scenarios: int = spec(400, min=1, max=100_000)
     seed: int = spec(0, min=0)
     workers: int = spec(1, min=1, max=256)
     ego: str = spec("both", choices=("both", "static", "dynamic"))
     generation: GenerationConfig = spec(factory=GenerationConfig)
     bench: BenchConfig = spec(factory=lambda: BenchConfig(figure_frames=0))
 
+    def _check(self) -> None:
+        if self.min_nlos_frames and self.max_scenarios < self.scenarios:
+            raise FieldError("max_scenarios", f"expected at least scenarios ({self.scenarios}), got {self.max_scenarios}")
 
-def _plan(cfg: SweepConfig, param: str) -> list[PlannedScenario]:
+
+#: How much a value's scenarios may grow in one step towards ``min_nlos_frames`` (the first
+#: estimate of frames per scenario comes from few scenarios).
+GROWTH = 4.0
+
+
+def _plan(cfg: SweepConfig, param: str, total: int) -> EgoCycle:
     """Held-out scenarios of the sweep (a speed sweep drives every ego; 0 km/h parks it)."""
     egos = ("dynamic",) if param == "ego_speed" or cfg.ego == "dynamic" else ("static",) if cfg.ego == "static" else \
         ("static", "dynamic")
-    return [PlannedScenario(i, egos[i % len(egos)], "eval") for i in range(cfg.scenarios)]
+    return EgoCycle(total, egos, "eval")
+
+
+def _grown(total: int, frames: int, cfg: SweepConfig) -> int:
+    """The scenarios a value needs next to reach ``cfg.min_nlos_frames`` from ``frames`` in
+    ``total`` (at most :data:`GROWTH` times as many, at most ``cfg.max_scenarios``)."""
+    # in integers, with a tenth to spare: the ceiling of 1.1 * target / (frames / total)
+    need = -(-11 * cfg.min_nlos_frames * total // (10 * frames)) if frames else math.inf
+    return int(min(cfg.max_scenarios, max(total + 1, min(need, math.ceil(GROWTH * total)))))
 
 
 def variant(param: str, value, family: FamilySpec, generation: GenerationConfig) -> tuple[FamilySpec, GenerationConfig]:
@@ -115,7 +139,7 @@ def _row(value, loc, early, sequences) -> dict:
     the method's and the baselines' localization, early detection and point macro-F1, each with
     its interval."""
     window = window_report(seq.extra["window"] for seq in sequences if "window" in seq.extra)
-    row: dict = {"value": value, "window.nlos_pedestrian_frames": window["nlos_pedestrian_frames"],
+    row: dict = {"value": value, "scenarios": len(sequences), "window.nlos_pedestrian_frames": window["nlos_pedestrian_frames"],
                  "window.hidden_pedestrians": window["count"], "window.never_observed": window["never_observed"],
                  "window.lead_median_s": window["median"], "window.lead_p10_s": window["p10"], "window.lead_p90_s": window["p90"]}
     for method in ("proposed", "scheiner", "park"):
@@ -164,8 +188,10 @@ def _plot(out: Path, param: str, rows: list[dict]) -> list[str]:
 
 
 def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: SweepConfig = SweepConfig(),
-              family: str = "t_junction", progress: Callable | None = None, log: Callable[[str], None] = print) -> dict:
-    """Generate and score every value (see the module docstring); returns the JSON written."""
+              family: str | Sequence[str] = "t_junction", progress: Callable | None = None,
+              log: Callable[[str], None] = print) -> dict:
+    """Generate and score every value (see the module docstring) on the junction ``family`` (a
+    built-in name or a .toml file; several: each scenario draws from all of them); returns the JSON written."""
     if param not in PARAMETERS:
         raise ConfigError(f"unknown sweep parameter {param!r}; expected one of {', '.join(PARAMETERS)}")
     if param in ("pedestrians",):
@@ -175,31 +201,50 @@ def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: S
     out = Path(out)
     wrap = progress or (lambda it, total, desc: it)
     git_commit()  # the code this sweep starts on is what its record names
-    base = load_family(family) if str(family).endswith(".toml") else builtin_family(family)
+    names = [family] if isinstance(family, (str, Path)) else list(family)
+    bases = [load_family(f) if str(f).endswith(".toml") else builtin_family(f) for f in names]
     model, tcfg, _ = load_run(run)
-    variants = [variant(param, v, base, cfg.generation) for v in values]  # every value checked before any work
+    variants = []  # every value checked before any work
+    for v in values:
+        changed = [variant(param, v, base, cfg.generation) for base in bases]
+        variants.append(({fam.family: fam for fam, _ in changed}, changed[0][1]))
     out.mkdir(parents=True, exist_ok=True)
-    plan = _plan(cfg, param)
     rows = []
-    for value, (fam, generation) in wrap(list(zip(values, variants)), total=len(values), desc=f"sweep {param}"):
+    for value, (families, generation) in wrap(list(zip(values, variants)), total=len(values), desc=f"sweep {param}"):
         data = out / "data" / f"{param}={value}"
-        generate(data, {fam.family: fam}, plan, generation, cfg.seed, workers=cfg.workers, header={"created_by": "nlos sweep"},
-                 progress=lambda it, total: wrap(it, total=total, desc=f"{param}={value} generate"))
-        sequences = open_dataset(data)
+        total = cfg.scenarios
+        while True:
+            generate(data, families, _plan(cfg, param, total), generation, cfg.seed, workers=cfg.workers,
+                     header={"created_by": "nlos sweep"},
+                     progress=lambda it, total: wrap(it, total=total, desc=f"{param}={value} generate"))
+            sequences = open_dataset(data)
+            frames = window_report(seq.extra["window"] for seq in sequences if "window" in seq.extra)["nlos_pedestrian_frames"]
+            if frames >= cfg.min_nlos_frames or total >= cfg.max_scenarios:
+                break
+            total = _grown(total, frames, cfg)
+            log(f"{param} = {value}: {frames} NLOS pedestrian-frames of the {cfg.min_nlos_frames} asked for; "
+                f"growing to {total} scenarios")
         loc = localize(model, tcfg, sequences, cfg.bench, lambda it, total, desc: wrap(it, total=total, desc=f"{param}={value} {desc}"),
                        cluster="scenario")
         rows.append(_row(value, loc, loc.early, sequences))
         r = loc.scores["proposed"]
-        log(f"{param} = {value}: {rows[-1]['window.nlos_pedestrian_frames']} NLOS pedestrian-frames, physical lead "
+        log(f"{param} = {value}: {len(sequences)} scenarios, {rows[-1]['window.nlos_pedestrian_frames']} NLOS pedestrian-frames"
+            f"{' (fewer than asked for: max_scenarios reached)' if frames < cfg.min_nlos_frames else ''}, physical lead "
             f"{rows[-1]['window.lead_median_s']:.2f} s (median), NLOS recall {r['static']['nlos_recall']:.2f} static / {r['dynamic']['nlos_recall']:.2f} dynamic, "
             f"NLOS error {r['static']['nlos_error_m']:.2f} / {r['dynamic']['nlos_error_m']:.2f} m, "
             f"macro-F1 {rows[-1]['proposed.all.macro_f1'].value:.3f}")
     columns = list(rows[0])
-    write_table(out, f"sweep_{param}", f"Sweep of {param} ({PARAMETERS[param] or 'value'}) on {base.family}, "
-                f"{cfg.scenarios} scenarios per value, seed {cfg.seed}", columns, [[r[c] for c in columns] for r in rows],
+    where = ", ".join(sorted({b.family for b in bases}))
+    count = (f"{cfg.scenarios} scenarios per value" if not cfg.min_nlos_frames else
+             f"{cfg.scenarios}-{cfg.max_scenarios} scenarios per value to reach {cfg.min_nlos_frames} NLOS pedestrian-frames")
+    conflict = cfg.generation.sampler.conflict
+    kind = f" {conflict.kind} conflicts" + (f" (NLOS lead in [{conflict.nlos_lead_s[0]:g}, {conflict.nlos_lead_s[1]:g}] s)"
+                                           if conflict.nlos_lead_s else "") if conflict is not None else ""
+    write_table(out, f"sweep_{param}", f"Sweep of {param} ({PARAMETERS[param] or 'value'}) on{kind} {where}, "
+                f"{count}, seed {cfg.seed}", columns, [[r[c] for c in columns] for r in rows],
                 "95 % bootstrap intervals over scenarios in brackets.")
     figures = _plot(out, param, rows)
-    result = jsonable({"parameter": param, "unit": PARAMETERS[param], "values": values, "family": base.family, "run": str(run),
+    result = jsonable({"parameter": param, "unit": PARAMETERS[param], "values": values, "family": where, "run": str(run),
                        "config": to_dict(cfg), "git_commit": git_commit(), "versions": versions(), "figures": figures,
                        "rows": [{k: ([v.value, v.low, v.high] if isinstance(v, Interval) else v) for k, v in r.items()} for r in rows]})
     (out / f"sweep_{param}_run.json").write_text(json.dumps(result, indent=1) + "\n")

@@ -56,7 +56,7 @@ from .camera import Appearance, Camera, CameraConfig, Lighting
 from .freespace import FreeSpace, ego_footprint, touches
 from .route import Route
 from .scenario import PlannedScenario, SamplerConfig, ScenarioSpec
-from .schema import FieldError, Schema, from_dict, load_toml, spec
+from .schema import FieldError, Schema, load_over, spec
 from .simulator import RadarFrame, SimulationConfig, Simulator
 
 __all__ = ["ENV_ID", "RewardConfig", "EnvConfig", "load_env_config", "RadarEnv", "advance", "odometry_reading",
@@ -106,7 +106,7 @@ class EnvConfig(Schema):
 
 def load_env_config(path: str | Path | None) -> EnvConfig:
     """Defaults, or a TOML file with any of the fields and sections of :class:`EnvConfig`."""
-    return EnvConfig() if path is None else from_dict(EnvConfig, load_toml(path), source=str(path))
+    return load_over(EnvConfig, EnvConfig(), path)
 
 
 # --- the pure core ---------------------------------------------------------------------------

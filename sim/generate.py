@@ -38,9 +38,9 @@ from .labels import LABEL_NAMES, SEMANTIC_CLASSES
 from .raytrace import Kind
 from .conflict import sample_conflict
 from .families import FamilySpec, sample_member, scene_hash
-from .scenario import Plan, PlannedScenario, SamplerConfig, ScenarioError, ScenarioSpec, sample_scenario
+from .scenario import GrowingPlan, PlannedScenario, SamplerConfig, ScenarioError, ScenarioSpec, sample_scenario
 from .scene import SceneSpec
-from .schema import Schema, from_dict, load_toml, spec, to_dict
+from .schema import Schema, load_over, spec, to_dict
 from .simulator import SimulationConfig, Simulator
 from .window import nlos_observed, observation_times, window_check
 
@@ -68,9 +68,7 @@ class GenerationConfig(Schema):
 
 def load_generation_config(path: str | Path | None) -> GenerationConfig:
     """Defaults, or a TOML file with any of the sections ``[simulation]``, ``[sampler]``, ..."""
-    if path is None:
-        return GenerationConfig()
-    return from_dict(GenerationConfig, load_toml(path), source=str(path))
+    return load_over(GenerationConfig, GenerationConfig(), path)
 
 
 def config_hash(config: GenerationConfig, scenes: dict[str, SceneSpec | FamilySpec]) -> str:
@@ -97,6 +95,7 @@ def sample_planned(plan: PlannedScenario, scenes: dict[str, SceneSpec | FamilySp
     error = None
     conflict = config.sampler.conflict
     reasons: dict[str, int] = {}
+    unfit = 0
 
     def rejected(why: str) -> None:
         key = why.split(" at t = ")[0]
@@ -117,7 +116,7 @@ def sample_planned(plan: PlannedScenario, scenes: dict[str, SceneSpec | FamilySp
                 check = window_check(config.simulation, seed, plan.index) if conflict.nlos_lead_s is not None else None
                 scenario = sample_conflict(pool, speed, config.sampler, rng, rejected=rejected, window=check)
         except ScenarioError as exc:
-            error = exc
+            error, unfit = exc, unfit + ("every scene was ruled out" in str(exc))
             continue
         source = next(k for k, (spec_, _) in drawn.items() if spec_.name == scenario.scene.name)
         family = scenes[source].family if isinstance(scenes[source], FamilySpec) else \
@@ -125,7 +124,10 @@ def sample_planned(plan: PlannedScenario, scenes: dict[str, SceneSpec | FamilySp
         return scenario, {"source": source, "name": scenario.scene.name, "family": family,
                           "parameters": drawn[source][1] or {}, "hash": scene_hash(scenario.scene),
                           "rejected": dict(sorted(reasons.items()))}
-    raise error
+    if tries == 1:
+        raise error
+    kind = f" ({unfit} could not hold a {conflict.kind} scenario at all)" if conflict is not None else ""
+    raise ScenarioError(f"none of {tries} scene draws held a valid scenario{kind}; the last draw: {error}")
 
 
 def simulate_scenario(
@@ -264,8 +266,8 @@ def _entry(meta: dict, name: str) -> dict:
 
 
 def _plan_identity(plan: Sequence[PlannedScenario]) -> dict:
-    """A :class:`Plan`'s identity, or an explicit list of entries as itself."""
-    if isinstance(plan, Plan):
+    """A :class:`GrowingPlan`'s identity, or an explicit list of entries as itself."""
+    if isinstance(plan, GrowingPlan):
         return plan.identity()
     return {"kind": "explicit", "scenarios": [dataclasses.asdict(p) for p in plan]}
 
@@ -276,8 +278,8 @@ def _identity(seed: int, digest: str, plan: Sequence[PlannedScenario]) -> dict:
 
 
 def _planned(plan: Sequence[PlannedScenario]) -> Callable[[int], bool]:
-    """Whether a scenario index belongs to the plan (a :class:`Plan` holds ``0 .. len - 1``)."""
-    if isinstance(plan, Plan):
+    """Whether a scenario index belongs to the plan (a :class:`GrowingPlan` holds ``0 .. len - 1``)."""
+    if isinstance(plan, GrowingPlan):
         return lambda i: i < len(plan)
     indices = {p.index for p in plan}
     return indices.__contains__

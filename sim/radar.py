@@ -148,6 +148,12 @@ class RadarConfig(Schema):
         """Azimuth resolution at boresight, degrees."""
         return math.degrees(math.asin(min(1.0, self.angle_cell)))
 
+    @classmethod
+    def preset(cls, name: str) -> RadarConfig:
+        """The preset ``name`` of :data:`RADAR_PRESETS` (what ``preset = "NAME"`` in a TOML radar
+        table starts from)."""
+        return radar_preset(name)
+
     @property
     def snr_constant(self) -> float:
         """K in ``SNR = K sigma G_t G_r Gamma / (L_out^2 L_in^2)`` (linear, m^2 units folded in)."""
@@ -183,8 +189,8 @@ def radar_preset(name: str) -> RadarConfig:
 
 def load_radar(name_or_path: str) -> RadarConfig:
     """A preset by name, or a TOML file (``.toml``) whose ``[radar]`` table sets fields over the
-    paper's defaults."""
-    from .schema import ConfigError, from_dict, load_toml
+    paper's defaults (or over the preset its ``preset = "NAME"`` names)."""
+    from .schema import ConfigError, from_dict, load_toml, overlay, to_dict
 
     if not str(name_or_path).endswith(".toml"):
         return radar_preset(str(name_or_path))
@@ -194,7 +200,8 @@ def load_radar(name_or_path: str) -> RadarConfig:
     unknown = [k for k in table if k != "radar"]
     if unknown:
         raise ConfigError(f"{name_or_path}: unknown field '{unknown[0]}'; a radar file holds one [radar] table")
-    return from_dict(RadarConfig, table["radar"], source=str(name_or_path), prefix="radar")
+    fields = overlay(RadarConfig, to_dict(RadarConfig()), table["radar"], str(name_or_path), "radar")
+    return from_dict(RadarConfig, fields, source=str(name_or_path), prefix="radar")
 
 
 @dataclass(frozen=True)

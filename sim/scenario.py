@@ -30,6 +30,8 @@ from .scene import BUILTIN_MATERIALS, Material, SceneSpec, TJunction, WallOverri
 from .schema import FieldError, Schema, spec
 
 __all__ = [
+    "GrowingPlan",
+    "EgoCycle",
     "ScenarioSpec",
     "JitterConfig",
     "SamplerConfig",
@@ -185,11 +187,60 @@ def _interleave(quotas: np.ndarray, first_each: bool = True) -> np.ndarray:
     return np.array(order, dtype=np.int64)
 
 
-class Plan(Sequence):
+class GrowingPlan(Sequence):
+    """A generation plan whose entry ``i`` depends on ``i`` alone, never on the total, so that a
+    longer plan extends a shorter one: a dataset grows by adding scenarios. ``identity()`` is what
+    decides each entry (the total aside)."""
+
+    total: int
+
+    def __len__(self) -> int:
+        return self.total
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(self.total))]
+        if not -self.total <= i < self.total:
+            raise IndexError(f"plan index {i} out of range for {self.total} scenarios")
+        return self._entry(i % self.total)
+
+    def _entry(self, i: int) -> PlannedScenario:
+        raise NotImplementedError
+
+    def identity(self) -> dict:
+        raise NotImplementedError
+
+    def __eq__(self, other) -> bool:
+        if isinstance(other, GrowingPlan):
+            return self.total == other.total and self.identity() == other.identity()
+        return list(self) == list(other) if isinstance(other, Sequence) else NotImplemented
+
+
+class EgoCycle(GrowingPlan):
+    """``total`` scenarios of one ``split`` whose ego conditions cycle through ``egos`` (scenario
+    ``i``: ``egos[i % len(egos)]``), layouts drawn: a sweep's or a stress test's plan."""
+
+    def __init__(self, total: int, egos: tuple[str, ...], split: str = "eval"):
+        if total < 1:
+            raise ValueError(f"a plan needs at least one scenario, got {total}")
+        if not egos or not set(egos) <= set(EGO_KINDS):
+            raise ValueError(f"egos: expected some of {EGO_KINDS}, got {egos!r}")
+        self.total, self.egos, self.split = int(total), tuple(egos), split
+
+    def _entry(self, i: int) -> PlannedScenario:
+        return PlannedScenario(i, self.egos[i % len(self.egos)], self.split)
+
+    def identity(self) -> dict:
+        return {"kind": "ego-cycle", "egos": list(self.egos), "split": self.split}
+
+    def __repr__(self) -> str:
+        return f"EgoCycle(total={self.total}, egos={self.egos}, split={self.split!r})"
+
+
+class Plan(GrowingPlan):
     """The paper's split (Sec. 5) as a lazy sequence of :class:`PlannedScenario`.
 
-    Scenario ``i`` depends on ``i`` alone, never on the total, so a longer plan extends a shorter
-    one: a dataset grows by adding scenarios. The 124 groups of :data:`PAPER_SPLIT` repeat in an
+    A :class:`GrowingPlan`: a dataset grows by adding scenarios. The 124 groups of :data:`PAPER_SPLIT` repeat in an
     interleaved order (one of each group first, then the largest deficit), so any prefix holds
     every group in about the paper's proportions and every 124 exactly. ``held_out_layouts``
     plans the layout of each held-out scenario (``val``, ``eval``): each layout once, then in the
@@ -214,15 +265,7 @@ class Plan(Sequence):
             seen[g] += 1
         self._per_block = seen
 
-    def __len__(self) -> int:
-        return self.total
-
-    def __getitem__(self, i):
-        if isinstance(i, slice):
-            return [self[k] for k in range(*i.indices(self.total))]
-        if not -self.total <= i < self.total:
-            raise IndexError(f"plan index {i} out of range for {self.total} scenarios")
-        i %= self.total
+    def _entry(self, i: int) -> PlannedScenario:
         block, k = divmod(i, len(self._GROUPS))
         g = int(self._GROUPS[k])
         ego, split, _ = PAPER_SPLIT[g]
@@ -236,11 +279,6 @@ class Plan(Sequence):
         """What decides each entry (the total aside): plans with equal identities agree on every
         index they share."""
         return {"kind": "paper-interleaved", "held_out_layouts": list(self.held_out_layouts)}
-
-    def __eq__(self, other) -> bool:
-        if isinstance(other, Plan):
-            return self.total == other.total and self.identity() == other.identity()
-        return list(self) == list(other) if isinstance(other, Sequence) else NotImplemented
 
     def __repr__(self) -> str:
         return f"Plan(total={self.total}, held_out_layouts={self.held_out_layouts})"

@@ -21,7 +21,7 @@ from typing import Any, Mapping, TypeVar
 
 T = TypeVar("T")
 
-__all__ = ["ConfigError", "FieldError", "Schema", "spec", "from_dict", "load_toml", "load_over", "merge", "to_dict"]
+__all__ = ["ConfigError", "FieldError", "Schema", "spec", "from_dict", "load_toml", "load_over", "merge", "overlay", "to_dict"]
 
 
 class ConfigError(ValueError):
@@ -101,11 +101,48 @@ def merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _dataclass_of(tp: Any) -> Any:
+    """The configuration class a field of type ``tp`` holds (``X`` or ``X | None``), else None."""
+    if dataclasses.is_dataclass(tp):
+        return tp
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        classes = [a for a in typing.get_args(tp) if dataclasses.is_dataclass(a)]
+        return classes[0] if len(classes) == 1 else None
+    return None
+
+
+def overlay(cls: type, base: Mapping[str, Any], over: Mapping[str, Any], source: str, path: str = "") -> dict[str, Any]:
+    """:func:`merge` for a table of ``cls``: where a class has presets (a ``preset(name)``
+    classmethod, as :class:`sim.radar.RadarConfig`), a table of it that sets ``preset = "NAME"``
+    starts from that preset instead of ``base``, and its other fields go over the preset."""
+    if "preset" in over and hasattr(cls, "preset"):
+        over = dict(over)
+        name = over.pop("preset")
+        where = _where(source, _join(path, "preset"))
+        if not isinstance(name, str):
+            raise ConfigError(f"{where}: expected a string, got {name!r}")
+        try:
+            base = to_dict(cls.preset(name))
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+    hints = typing.get_type_hints(cls) if dataclasses.is_dataclass(cls) else {}
+    out = dict(base)
+    for k, v in over.items():
+        sub = _dataclass_of(hints.get(k))
+        below = base.get(k) if isinstance(base.get(k), Mapping) else None
+        if isinstance(v, Mapping) and sub is not None:
+            out[k] = overlay(sub, below or {}, v, source, _join(path, k))
+        else:
+            out[k] = merge(below, v) if isinstance(v, Mapping) and below is not None else v
+    return out
+
+
 def load_over(cls: type[T], base: T, path: str | Path | None) -> T:
-    """``base`` (an instance of ``cls``) with the fields a TOML file sets; ``base`` without a file."""
+    """``base`` (an instance of ``cls``) with the fields a TOML file sets (:func:`overlay`);
+    ``base`` without a file."""
     if path is None:
         return base
-    return from_dict(cls, merge(to_dict(base), load_toml(path)), source=str(path))
+    return from_dict(cls, overlay(cls, to_dict(base), load_toml(path), str(path)), source=str(path))
 
 
 def from_dict(cls: type[T], data: Any, *, source: str, prefix: str = "") -> T:

@@ -28,7 +28,7 @@ if TYPE_CHECKING:
     from .simulator import Simulator
 
 __all__ = ["nlos_observed", "observation_times", "leads", "lead_summary", "Window", "sight", "measure_window",
-           "reflected_paths", "window_limit", "window_check", "PRECHECK_MARGIN_DB", "BODY_REACH"]
+           "reflected_paths", "frame_limits", "window_limit", "window_check", "PRECHECK_MARGIN_DB", "BODY_REACH", "LIMITS"]
 
 #: How far (dB) above its mean a fluctuating return may rise: the link-budget pre-check keeps a
 #: scenario whose best reflected path falls short of the detection threshold by less than this
@@ -37,6 +37,8 @@ PRECHECK_MARGIN_DB = 10.0
 #: How far (m) a body's scatter points reach from its hip centre, with room to spare: the
 #: pre-check tests the centre and widens every test by this much.
 BODY_REACH = 0.6
+#: What can rule a frame's NLOS observation out, in the order :func:`frame_limits` tests them.
+LIMITS = ("range", "field of view", "SNR")
 
 
 def nlos_observed(offsets: np.ndarray, instance: np.ndarray, order: np.ndarray, n_pedestrians: int) -> np.ndarray:
@@ -98,9 +100,11 @@ class Window:
     traced: int
 
 
-def sight(sim: Simulator, pedestrian: int) -> tuple[np.ndarray, np.ndarray]:
+def sight(sim: Simulator, pedestrian: int, until_emerged: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(F,) each: whether the radar sees ``pedestrian`` directly (:meth:`Simulator.line_of_sight`)
-    and whether it stands within the radar's range (+1 m) in each frame of the scenario."""
+    and whether it stands within the radar's range (+1 m) in each frame of the scenario.
+    ``until_emerged``: stop at the first frame in line of sight (all a window depends on); the
+    frames after it are not computed and read as in sight and in range."""
     times = sim.frame_times()
     track = sim.pedestrians[pedestrian].trajectory
     los = np.zeros(len(times), dtype=bool)
@@ -110,20 +114,25 @@ def sight(sim: Simulator, pedestrian: int) -> tuple[np.ndarray, np.ndarray]:
         sc, occluder = sim.scatterers(t, position)
         los[k] = sim.line_of_sight(position, yaw, sc, occluder)[pedestrian]
         near[k] = np.linalg.norm(track.state(np.array(t))[0] - position[:2]) < sim.config.radar.max_range + 1.0
+        if until_emerged and los[k]:
+            los[k:] = near[k:] = True
+            break
     return los, near
 
 
 def measure_window(sim: Simulator, pedestrian: int, frame_rng: Callable[[int], np.random.Generator],
-                   known: tuple[np.ndarray, np.ndarray] | None = None) -> Window:
+                   known: tuple[np.ndarray, np.ndarray] | None = None, candidates: np.ndarray | None = None) -> Window:
     """The window of ``pedestrian`` in ``sim``'s scenario: its line of sight in every frame, then
     the full radar chain (frame ``k`` drawn from ``frame_rng(k)``, as a dataset draws it) in the
     frames before it emerges where it is within the radar's range; further away, or after it
-    emerged, nothing can change its window. ``known``: :func:`sight` of it, if already computed."""
+    emerged, nothing can change its window. ``known``: :func:`sight` of it, if already computed;
+    ``candidates`` (F,): the only frames that may show it (:func:`frame_limits` ``== 0``), the
+    others are not traced."""
     times = sim.frame_times()
     los, near = known if known is not None else sight(sim, pedestrian)
     emerge = int(np.argmax(los)) if los.any() else len(times)
     seen = np.zeros(len(times), dtype=bool)
-    traced = np.flatnonzero(near[:emerge])
+    traced = np.flatnonzero(near[:emerge] & (True if candidates is None else np.asarray(candidates, bool)[:emerge]))
     for k in traced:
         d = sim.frame(times[k], frame_rng(int(k))).detections
         seen[k] = nlos_observed(np.array([0, len(d)]), d.instance, d.order, len(sim.pedestrians))[0, pedestrian]
@@ -181,45 +190,65 @@ def reflected_paths(radar_xy: np.ndarray, target_xy: np.ndarray, reflectors: Ref
     return np.concatenate([len1, len2], axis=1), unit, g
 
 
-def window_limit(sim: Simulator, pedestrian: int, margin_db: float = PRECHECK_MARGIN_DB,
-                 known: tuple[np.ndarray, np.ndarray] | None = None) -> str | None:
-    """A cheap check, by geometry and link budget, of whether ``pedestrian`` can be NLOS-observed
-    at all in ``sim``'s scenario: None where it may be, else the limit that rules it out in every
-    frame before it emerges (:meth:`Simulator.line_of_sight`): ``"never hidden"``, ``"range"``,
-    ``"field of view"`` or ``"SNR"``. Optimistic in every respect, so that it never rules out a
-    window the simulation would find: the return leg arrives by one or two reflections
+def frame_limits(sim: Simulator, pedestrian: int, times: np.ndarray, margin_db: float = PRECHECK_MARGIN_DB) -> np.ndarray:
+    """(F,) for each of ``times`` (s), what rules out that ``pedestrian`` is NLOS-observed in that
+    frame, by geometry and link budget: 0 where it may be, else ``1 +`` the index in
+    :data:`LIMITS` of the first test it fails. Optimistic in every respect, so that it never rules
+    out a frame the simulation would see it in: the return leg arrives by one or two reflections
     (:func:`reflected_paths`, no occlusion) inside the field of view, the outbound leg is the
     straight line (the shortest and strongest there can be, full antenna gain), the whole body's
     RCS, and ``margin_db`` for the fluctuation; the body is its hip centre give or take
     :data:`BODY_REACH` (reflectors that long more at each end, ranges that much shorter, arrival
-    angles by as much as that offset turns them). ``known``: :func:`sight` of it, if already computed."""
-    times = sim.frame_times()
-    los, _ = known if known is not None else sight(sim, pedestrian)
-    emerge = int(np.argmax(los)) if los.any() else len(times)
-    if emerge == 0:
-        return "never hidden"
+    angles by as much as that offset turns them)."""
+    times = np.asarray(times, dtype=np.float64)
+    codes = np.ones(len(times), dtype=np.int64)
+    if not len(times):
+        return codes
     radar_cfg = sim.config.radar
-    states = [sim.ego.radar_state(t) for t in times[:emerge]]
+    states = [sim.ego.radar_state(t) for t in times]
     radar_xy = np.array([s[0][:2] for s in states]).reshape(-1, 2)
     yaw = np.array([s[1] for s in states])
-    target = sim.pedestrians[pedestrian].trajectory.state(times[:emerge])[0].reshape(-1, 2)
+    target = sim.pedestrians[pedestrian].trajectory.state(times)[0].reshape(-1, 2)
     reflectors = sim.scene.reflectors
     gain = sim.scene.material_params[reflectors.material_id, 0]
     length, unit, g = reflected_paths(radar_xy, target, reflectors, gain, slack=BODY_REACH)
     direct = np.linalg.norm(target - radar_xy, axis=1)[:, None]
     in_range = (length + direct) / 2 - BODY_REACH <= radar_cfg.max_range
-    if not in_range.any():
-        return "range"
     az = np.arctan2(unit[..., 1], unit[..., 0]) - yaw[:, None]
     # a point BODY_REACH off the centre moves the first reflection by about as much along the wall
     turn = np.arcsin(np.clip(BODY_REACH / np.maximum(length, 1e-9), 0.0, 1.0)) * 2
     inside = in_range & (np.abs(np.angle(np.exp(1j * az))) <= math.radians(radar_cfg.fov_deg) + turn)
-    if not inside.any():
-        return "field of view"
-    quality = np.where(inside, g / (length**2 * direct**2), 0.0).max()
+    quality = np.where(inside, g / (np.maximum(length, 1e-9) ** 2 * direct**2), 0.0).max(axis=1, initial=0.0)
     rcs = 10 ** (sim.pedestrians[pedestrian].spec.rcs_dbsm / 10)
-    snr_db = 10 * math.log10(radar_cfg.snr_constant * rcs * quality)
-    return None if snr_db + margin_db >= radar_cfg.detection_snr_db else "SNR"
+    with np.errstate(divide="ignore"):
+        snr_db = 10 * np.log10(radar_cfg.snr_constant * rcs * quality)
+    strong = snr_db + margin_db >= radar_cfg.detection_snr_db
+    codes[in_range.any(axis=1)] = 2
+    codes[inside.any(axis=1)] = 3
+    codes[inside.any(axis=1) & strong] = 0
+    return codes
+
+
+def _limit(codes: np.ndarray) -> str | None:
+    """The limit that rules out every frame of ``codes`` (:func:`frame_limits`): the furthest test
+    any frame passed decides which one stopped them all; None where a frame passes every test."""
+    return None if (codes == 0).any() else LIMITS[int(codes.max()) - 1]
+
+
+def window_limit(sim: Simulator, pedestrian: int, margin_db: float = PRECHECK_MARGIN_DB,
+                 known: tuple[np.ndarray, np.ndarray] | None = None, codes: np.ndarray | None = None) -> str | None:
+    """A cheap check of whether ``pedestrian`` can be NLOS-observed at all in ``sim``'s scenario:
+    None where it may be, else the limit that rules it out in every frame before it emerges
+    (:meth:`Simulator.line_of_sight`): ``"never hidden"`` or one of :data:`LIMITS`, by
+    :func:`frame_limits`. ``known``: :func:`sight` of it, ``codes``: :func:`frame_limits` of every
+    frame, if already computed."""
+    times = sim.frame_times()
+    los, _ = known if known is not None else sight(sim, pedestrian)
+    emerge = int(np.argmax(los)) if los.any() else len(times)
+    if emerge == 0:
+        return "never hidden"
+    codes = frame_limits(sim, pedestrian, times[:emerge], margin_db) if codes is None else codes[:emerge]
+    return _limit(codes)
 
 
 def window_check(config, seed: int, index: int) -> Callable:
@@ -233,10 +262,13 @@ def window_check(config, seed: int, index: int) -> Callable:
     def check(scenario) -> str | Window:
         sim = Simulator(scenario, config, seed=seed * 100_003 + index)
         i = scenario.conflict.pedestrian
-        seen = sight(sim, i)
-        limit = window_limit(sim, i, known=seen)
+        codes = frame_limits(sim, i, sim.frame_times())
+        if _limit(codes) is not None:  # no frame of the whole run could show it: no need for its line of sight
+            return _limit(codes)
+        seen = sight(sim, i, until_emerged=True)
+        limit = window_limit(sim, i, known=seen, codes=codes)
         if limit is not None:
             return limit
-        return measure_window(sim, i, lambda k: np.random.default_rng([seed, index, 1, k]), known=seen)
+        return measure_window(sim, i, lambda k: np.random.default_rng([seed, index, 1, k]), known=seen, candidates=codes == 0)
 
     return check

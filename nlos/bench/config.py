@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+from sim.conflict import ConflictConfig
 from sim.families import FAMILIES
 from sim.generate import GenerationConfig
 from sim.schema import FieldError, Schema, load_over, spec
@@ -15,7 +16,35 @@ from ..baselines.scheiner import ScheinerConfig
 from ..tracer import TracerConfig
 from ..train import QUICK, TrainConfig
 
-__all__ = ["BenchConfig", "QUICK_BENCH", "FULL_BENCH", "load_bench_config"]
+__all__ = ["BenchConfig", "StressConfig", "QUICK_BENCH", "FULL_BENCH", "load_bench_config"]
+
+
+@dataclass(frozen=True)
+class StressConfig(Schema):
+    """The bench's stress test: ``nlos sweep ego_speed`` (:mod:`nlos.sweep`) with the trained
+    fusion model on ``conflict`` scenarios (its kind, window and background; its own valid
+    ``ego_speed_kmh`` gives way to each of ``speeds_kmh``) drawn from every family of ``families``; ``scenarios`` per speed (0: no stress
+    test), grown until each speed holds ``min_nlos_frames`` NLOS pedestrian-frames or
+    ``max_scenarios``."""
+
+    conflict: ConflictConfig = spec(factory=ConflictConfig)
+    speeds_kmh: tuple[float, ...] = spec((0.0, 20.0), min=0.0, max=60.0, min_length=1)
+    families: tuple[str, ...] = FAMILIES
+    scenarios: int = spec(2, min=0, max=100_000)
+    min_nlos_frames: int = spec(0, min=0, max=10_000_000)
+    max_scenarios: int = spec(160, min=1, max=100_000)
+
+    def _check(self) -> None:
+        for v in self.speeds_kmh:
+            try:
+                dataclasses.replace(self.conflict, ego_speed_kmh=v)
+            except FieldError as exc:
+                raise FieldError("speeds_kmh", exc.message) from None
+        unknown = [f for f in self.families if f not in FAMILIES]
+        if unknown or not self.families:
+            raise FieldError("families", f"expected some of {', '.join(FAMILIES)}, got {list(self.families)}")
+        if self.min_nlos_frames and self.max_scenarios < self.scenarios:
+            raise FieldError("max_scenarios", f"expected at least scenarios ({self.scenarios}), got {self.max_scenarios}")
 
 
 @dataclass(frozen=True)
@@ -34,7 +63,8 @@ class BenchConfig(Schema):
     (alternately ego-static and ego-dynamic) the model trained on B1/B2 is scored on, out of
     its training distribution (0: none); ``closed_loop_scenarios``: seeded scenarios per ego speed
     of ``closed_loop_speeds_kmh`` that every AEB policy of :mod:`nlos.closedloop` drives with the
-    trained fusion model in the loop (0: none).
+    trained fusion model in the loop (0: none); ``stress``: the ego-speed stress test on conflict
+    scenarios (:class:`StressConfig`).
     """
 
     scenarios: int | None = spec(16, min=1, max=100_000)
@@ -58,6 +88,7 @@ class BenchConfig(Schema):
     ood_scenarios: int = spec(2, min=0, max=10_000)
     closed_loop_speeds_kmh: tuple[float, ...] = spec((20.0, 40.0), min=1.0, max=130.0, min_length=1)
     closed_loop_scenarios: int = spec(1, min=0, max=10_000)
+    stress: StressConfig = spec(factory=StressConfig)
 
     def _check(self) -> None:
         radar = self.generation.simulation.radar
@@ -85,6 +116,9 @@ FULL_BENCH = BenchConfig(
     ood_scenarios=8,
     closed_loop_speeds_kmh=(10.0, 20.0, 30.0, 40.0, 50.0),
     closed_loop_scenarios=3,
+    # the paper's radar sees no window above about 30 km/h (benchmarks/results/nlos_window.json)
+    stress=StressConfig(conflict=ConflictConfig(nlos_lead_s=(0.1, 60.0)), speeds_kmh=(0.0, 10.0, 20.0, 30.0), scenarios=16,
+                        min_nlos_frames=200),
 )
 
 

@@ -156,9 +156,10 @@ def _ood_table(out: Path, ood: dict[str, Localization], cfg: BenchConfig) -> str
 
 
 def write_tables(out: Path, cfg: BenchConfig, points: dict, loc: Localization, ablations: dict, quality: dict,
-                 ood: dict[str, Localization], closed_loop: dict | None = None) -> str:
+                 ood: dict[str, Localization], closed_loop: dict | None = None, stress: dict | None = None) -> str:
     """Every table of the paper's evaluation into ``out``; returns them as one Markdown text.
-    ``closed_loop``: given when :func:`nlos.closedloop.run_closed_loop` wrote its table into ``out``."""
+    ``closed_loop``: given when :func:`nlos.closedloop.run_closed_loop` wrote its table into ``out``;
+    ``stress``: when :func:`nlos.sweep.run_sweep` wrote the stress test's into ``out/stress``."""
     md = [_points_table(out, points), _reflector_table(out, loc), _system_table(out, loc),
           _localization_table(out, loc, cfg), _pcd_table(out, quality), *_ablation_tables(out, ablations),
           _fixed_geometry_table(out, loc)]
@@ -166,6 +167,8 @@ def write_tables(out: Path, cfg: BenchConfig, points: dict, loc: Localization, a
         md.append(_ood_table(out, ood, cfg))
     if closed_loop is not None:
         md.append((out / "closed_loop.md").read_text())
+    if stress is not None:
+        md.append((out / "stress" / "sweep_ego_speed.md").read_text())
     text = "\n".join(md)
     (out / "tables.md").write_text(text)
     return text
@@ -182,7 +185,8 @@ def _command() -> str:
 
 
 def summary(cfg: BenchConfig, data: Path, points: dict, fusion: dict, loc: Localization, ablations: dict, quality: dict,
-            figures: list[str], stages: dict, ood: dict[str, Localization], closed_loop: dict | None = None) -> dict:
+            figures: list[str], stages: dict, ood: dict[str, Localization], closed_loop: dict | None = None,
+            stress: dict | None = None) -> dict:
     """Every figure of the run with the command, configuration, code commit and package versions."""
     rt = loc.runtime_ms
     total = rt["learning"] + rt["tracing"]
@@ -216,5 +220,6 @@ def summary(cfg: BenchConfig, data: Path, points: dict, fusion: dict, loc: Local
         "pcd_quality": quality,
         "model": fusion,
         "stages_s": stages,
-        "figures": figures + list((closed_loop or {}).get("figures", [])),
+        "stress": {k: v for k, v in (stress or {}).items() if k in ("values", "unit", "family", "rows")},
+        "figures": figures + list((closed_loop or {}).get("figures", [])) + [f"stress/{f}" for f in (stress or {}).get("figures", [])],
     })

@@ -43,6 +43,9 @@ _RUN_S = 10.0
 _TRAIN_S = {("fusion", "quick"): 0.025, ("fusion", "default"): 0.2, ("pointnet2", "quick"): 0.035,
             ("pointnet2", "default"): 0.035, ("point_transformer", "quick"): 0.035, ("point_transformer", "default"): 0.035}
 _LOCALIZE_S = 0.1
+#: Frames of one conflict scenario of the stress test (a run of 4-8 s at 10 Hz; the window
+#: requirement's rejected tries come on top).
+_STRESS_FRAMES = 60
 _EPISODE_S = 15.0  # one closed-loop episode of one policy, the model in the loop for two of the four
 
 
@@ -59,11 +62,12 @@ def training_runs(cfg: BenchConfig) -> dict[str, TrainConfig]:
     return runs
 
 
-def estimate_minutes(cfg: BenchConfig, frames: int, held_out_frames: int, to_generate: int, ood_frames: int = 0) -> float:
-    """A rough duration of the whole run (minutes) from the work it holds (see the costs above)."""
+def estimate_minutes(cfg: BenchConfig, frames: int, held_out_frames: int, to_generate: int, extra_frames: int = 0) -> float:
+    """A rough duration of the whole run (minutes) from the work it holds (see the costs above);
+    ``extra_frames``: the frames generated and scored beyond the dataset (out of distribution, stress test)."""
     from ..train import QUICK
 
-    seconds = (to_generate + ood_frames) * _GENERATE_S + (held_out_frames + ood_frames) * _LOCALIZE_S
+    seconds = (to_generate + extra_frames) * _GENERATE_S + (held_out_frames + extra_frames) * _LOCALIZE_S
     train_frames = frames - held_out_frames
     def sizes(t: TrainConfig) -> tuple:
         return t.model.channels, t.model.image_channels, t.model.attention_layers, t.data.bev.resolution
@@ -103,12 +107,13 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
     existing = len(manifest["scenarios"]) if manifest is not None else 0
     out.mkdir(parents=True, exist_ok=True)
     runs = training_runs(cfg)
-    ood_frames = frames_per * cfg.ood_scenarios * len(cfg.ood_families)
-    minutes = estimate_minutes(cfg, frames_per * len(plan), held_frames, frames_per * max(0, len(plan) - existing), ood_frames)
+    extra_frames = frames_per * cfg.ood_scenarios * len(cfg.ood_families) + _STRESS_FRAMES * cfg.stress.scenarios * len(cfg.stress.speeds_kmh)
+    minutes = estimate_minutes(cfg, frames_per * len(plan), held_frames, frames_per * max(0, len(plan) - existing), extra_frames)
     log(f"nlos bench: {len(plan)} scenarios ({sum(p.split in HELD_OUT for p in plan)} held out) -> {len(runs)} trainings "
         f"(the fusion model, 2 learned baselines, {len(runs) - 3} ablations) -> localization with the tracer and 3 other "
-        f"localizers{f' -> {cfg.ood_scenarios} scenarios of each of {len(cfg.ood_families)} junction families' if ood_frames else ''}"
-        f"{f' -> closed loop: {cfg.closed_loop_scenarios} scenarios at each of {len(cfg.closed_loop_speeds_kmh)} speeds' if cfg.closed_loop_scenarios else ''} -> "
+        f"localizers{f' -> {cfg.ood_scenarios} scenarios of each of {len(cfg.ood_families)} junction families' if cfg.ood_scenarios else ''}"
+        f"{f' -> closed loop: {cfg.closed_loop_scenarios} scenarios at each of {len(cfg.closed_loop_speeds_kmh)} speeds' if cfg.closed_loop_scenarios else ''}"
+        f"{f' -> stress test: {cfg.stress.conflict.kind} conflicts at {len(cfg.stress.speeds_kmh)} ego speeds' if cfg.stress.scenarios else ''} -> "
         f"tables; roughly {minutes:.0f} min on a quiet 2-core machine{' (less with --reuse)' if reuse else ''}. "
         f"Data: {data}; runs: {out / 'runs'}; results: {out}")
 
@@ -164,12 +169,26 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
                                 gate=cfg.gate, min_points=cfg.min_points, tracer=cfg.tracer, env=env)
         state["closed_loop"] = run_closed_loop(out / "runs" / "proposed", out, loop, progress=wrap)
 
+    def stress() -> None:
+        from ..sweep import SweepConfig, run_sweep
+
+        st = cfg.stress
+        sampler = dataclasses.replace(cfg.generation.sampler, conflict=st.conflict)
+        sweep = SweepConfig(scenarios=st.scenarios, min_nlos_frames=st.min_nlos_frames, max_scenarios=st.max_scenarios,
+                            seed=cfg.seed, workers=cfg.workers, generation=dataclasses.replace(cfg.generation, sampler=sampler),
+                            bench=cfg)
+        state["stress"] = run_sweep("ego_speed", list(st.speeds_kmh), out / "runs" / "proposed", out / "stress", sweep,
+                                    family=st.families, progress=lambda it, total, desc: wrap(it, total=total, desc=f"stress {desc}"),
+                                    log=log)
+
     steps = [("generate", timed("generate_s", make_data)), *((name, fit(name, tcfg)) for name, tcfg in runs.items()),
              ("localize", timed("localize_s", run_localization))]
     if cfg.ood_scenarios and cfg.ood_families:
         steps.append(("ood", timed("ood_s", out_of_distribution)))
     if cfg.closed_loop_scenarios:
         steps.append(("closed_loop", timed("closed_loop_s", closed_loop)))
+    if cfg.stress.scenarios:
+        steps.append(("stress", timed("stress_s", stress)))
     for _, step in wrap(steps, total=len(steps), desc="bench (stages)"):
         step()
 
@@ -183,9 +202,9 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
     points = {name: fitted[name].held_out for name in ("proposed", "pointnet2", "point_transformer")}
     ablations = {name.removeprefix("ablation_"): f.held_out for name, f in fitted.items() if name.startswith("ablation_")}
     quality = realism_report(seq.recording() for seq in state["sequences"])
-    write_tables(out, cfg, points, loc, ablations, quality, state.get("ood", {}), state.get("closed_loop"))
+    write_tables(out, cfg, points, loc, ablations, quality, state.get("ood", {}), state.get("closed_loop"), state.get("stress"))
     stages["total_s"] = time.perf_counter() - t_start
     result = summary(cfg, data, points, {"params": proposed.params, "macs_per_frame": proposed.macs_per_frame},
-                     loc, ablations, quality, figures, stages, state.get("ood", {}), state.get("closed_loop"))
+                     loc, ablations, quality, figures, stages, state.get("ood", {}), state.get("closed_loop"), state.get("stress"))
     (out / "summary.json").write_text(json.dumps(result, indent=1) + "\n")
     return result

@@ -10,11 +10,13 @@ import pytest
 import torch
 
 from nlos.bench import BenchConfig, run_bench
+from nlos.bench.config import StressConfig
 from nlos.bev import BevConfig
 from nlos.data import DataConfig
 from nlos.model import ModelConfig
 from nlos.train import TrainConfig
 from sim.camera import CameraConfig
+from sim.conflict import ConflictConfig
 from sim.generate import GenerationConfig
 from sim.scenario import SamplerConfig
 
@@ -35,7 +37,8 @@ def test_bench_writes_every_table_summary_and_figure(tiny_dataset, tmp_path):
     generation = dataclasses.replace(GenerationConfig(), sampler=SamplerConfig(duration=1.0), camera=CameraConfig(width=64, height=32))
     cfg = BenchConfig(scenarios=4, held_out_layouts=(), seed=3, workers=1, generation=generation, train=tiny_train, baseline_epochs=1,
                       ood_families=("cross", "y_junction"), ood_scenarios=2, closed_loop_speeds_kmh=(20.0,), closed_loop_scenarios=1,
-                      baseline_frame_stride=4, ablation_epochs=1, ablation_frame_stride=8, figure_frames=1)
+                      baseline_frame_stride=4, ablation_epochs=1, ablation_frame_stride=8, figure_frames=1,
+                      stress=StressConfig(conflict=ConflictConfig(kind="cpna"), speeds_kmh=(10.0,), families=("cross",), scenarios=1))
     summary = run_bench(tmp_path / "out", cfg, data=tiny_dataset, log=lambda *a: None)
     out = tmp_path / "out"
     for name in TABLES:
@@ -57,6 +60,11 @@ def test_bench_writes_every_table_summary_and_figure(tiny_dataset, tmp_path):
     for policy in ("no_aeb", "los_only", "nlos_aware", "oracle"):
         assert set(s["closed_loop"][policy]["collision_rate"]) == {"20"}
     assert "### Closed loop" in (out / "tables.md").read_text()
+    # the stress test: the ego-speed sweep of cpna conflicts, with the physical window beside the method's figures
+    assert "Sweep of ego_speed" in (out / "tables.md").read_text() and "cpna conflicts" in (out / "stress" / "sweep_ego_speed.md").read_text()
+    assert s["stress"]["values"] == [10.0] and s["stress"]["rows"][0]["scenarios"] == 1
+    assert {"window.lead_median_s", "proposed.dynamic.nlos_recall"} <= set(s["stress"]["rows"][0])
+    assert "stress_s" in s["stages_s"]
     assert set(s["ablations"]) == {"proposed", "no_camera", "no_aux_loss", "qkv_ccr", "qkv_crc", "qkv_crr", "qkv_rcc",
                                    "qkv_rcr", "qkv_rrc", "qkv_rrr"}
     for fig in s["figures"]:
@@ -110,6 +118,16 @@ def test_bench_config_rules_run_in_code_and_in_files(tmp_path):
     path.write_text("gate = -1\n")
     with pytest.raises(ConfigError, match=f"{path}: field 'gate'"):
         load_bench_config(path)
+    # the stress test's speeds are checked against its conflict kind before any work
+    path.write_text('[stress]\nspeeds_kmh = [15.0, 40.0]\n[stress.conflict]\nkind = "cpta"\nego_speed_kmh = 15.0\n')
+    with pytest.raises(ConfigError, match=r"field 'stress.speeds_kmh'.*\[10, 20\] km/h for 'cpta', got 40"):
+        load_bench_config(path)
+    path.write_text('[stress]\nfamilies = ["moon"]\n')
+    with pytest.raises(ConfigError, match="field 'stress.families'"):
+        load_bench_config(path)
+    path.write_text('[stress]\nspeeds_kmh = [0.0, 60.0]\n[stress.conflict]\nkind = "cpfa"\nnlos_lead_s = [0.5, 9.0]\n')
+    stress = load_bench_config(path).stress
+    assert stress.speeds_kmh == (0.0, 60.0) and stress.conflict.nlos_lead_s == (0.5, 9.0)
 
 
 def test_interval_cells_are_one_markdown_cell_and_three_csv_columns(tmp_path):

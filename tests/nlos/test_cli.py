@@ -72,3 +72,26 @@ def test_every_simulating_command_takes_a_radar_preset_or_file(argv, tmp_path):
     own.write_text("[radar]\nrange_bins = 512\n")
     args = build_parser().parse_args(argv + ["--radar", str(own)])
     assert args.radar.max_range == pytest.approx(512 * 0.07)
+
+
+def test_a_radar_table_may_start_from_a_preset_in_any_configuration(tmp_path):
+    from nlos.bench.config import load_bench_config
+    from sim.radar import load_radar, radar_preset
+    from sim.schema import ConfigError
+
+    own = tmp_path / "radar.toml"
+    own.write_text('[radar]\npreset = "mrr"\nsnr_ref_db = 30.0\n')
+    radar = load_radar(str(own))
+    assert radar.range_resolution == radar_preset("mrr").range_resolution and radar.snr_ref_db == 30.0
+    bench = tmp_path / "bench.toml"
+    bench.write_text('[generation.simulation.radar]\npreset = "mrr"\n\n[train.data.bev]\nx_max = 66.0\ny_min = -48.0\n'
+                     'y_max = 48.0\nresolution = 1.0\n')
+    cfg = load_bench_config(bench)
+    assert cfg.generation.simulation.radar == radar_preset("mrr")
+    assert cfg.train.data.bev.x_max == 66.0 and cfg.generation.sampler == load_bench_config(None).generation.sampler
+    bench.write_text('[generation.simulation.radar]\npreset = "lidar"\n')
+    with pytest.raises(ConfigError, match=r"bench.toml: field 'generation.simulation.radar.preset': unknown radar preset 'lidar'"):
+        load_bench_config(bench)
+    bench.write_text('[generation.simulation.radar]\npreset = "mrr"\n')  # the quick model's grid cannot hold 64 m
+    with pytest.raises(ConfigError, match="train.data.bev"):
+        load_bench_config(bench)

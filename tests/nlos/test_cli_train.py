@@ -88,6 +88,35 @@ def test_sweep_over_two_values_writes_a_row_each(tiny_dataset, tiny_config, tmp_
     assert "Sweep of ego_speed" in capsys.readouterr().out
 
 
+def test_a_sweep_grows_a_value_towards_its_nlos_frames(tiny_dataset, tiny_config, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["train", "--data", str(tiny_dataset), "--out", str(run), "--config", str(tiny_config)]) == 0
+    cfg = tmp_path / "sweep.toml"
+    cfg.write_text("[generation]\ncamera_enabled = true\n[generation.camera]\nwidth = 64\nheight = 32\n")
+    out = tmp_path / "sweep"
+    # more NLOS frames than two short scenarios can hold: the value grows to max_scenarios and says so
+    assert main(["sweep", "ego_speed", "--values", "10", "--run", str(run), "--config", str(cfg), "--out", str(out),
+                 "--family", "cross", "t_junction", "--conflict", "cpna", "--scenarios", "1", "--min-nlos-frames", "100000",
+                 "--max-scenarios", "2"]) == 0
+    text = capsys.readouterr()
+    assert "growing to 2 scenarios" in text.err + text.out and "max_scenarios reached" in text.err + text.out
+    summary = json.loads((out / "sweep_ego_speed_run.json").read_text())
+    assert summary["rows"][0]["scenarios"] == 2 and summary["family"] == "cross, t_junction"
+    assert len(list((out / "data" / "ego_speed=10.0").glob("scenario_*.npz"))) == 2
+
+
+def test_the_growth_step_aims_past_the_target_and_is_bounded():
+    from nlos.sweep import GROWTH, SweepConfig, _grown
+
+    cfg = SweepConfig(scenarios=10, min_nlos_frames=200, max_scenarios=400)
+    assert _grown(10, 100, cfg) == 22  # 10 frames a scenario: 200 / 10 with a tenth to spare
+    assert _grown(10, 0, cfg) == int(GROWTH * 10)  # nothing seen yet: the largest step
+    assert _grown(10, 199, cfg) == 12
+    assert _grown(300, 1, cfg) == 400
+    with pytest.raises(ConfigError, match="max_scenarios"):
+        SweepConfig(scenarios=10, min_nlos_frames=5, max_scenarios=4)
+
+
 def test_a_speed_sweep_of_conflict_scenarios_sets_the_conflict_speed():
     from nlos.sweep import variant
     from sim.conflict import ConflictConfig

@@ -16,7 +16,7 @@ from sim.camera import CameraConfig
 from sim.dataset import DatasetError, read_manifest, read_scenario
 from sim.generate import ClusterError, GenerationConfig, GenerationInterrupted, RayCluster, generate
 from sim.lidar import LidarConfig
-from sim.scenario import PlannedScenario, SamplerConfig, split_plan
+from sim.scenario import EgoCycle, PlannedScenario, SamplerConfig, split_plan
 
 TINY = GenerationConfig(sampler=SamplerConfig(duration=0.4), camera=CameraConfig(width=32, height=16))
 NAMES = ["scenario_00000.npz", "scenario_00001.npz", "scenario_00002.npz"]
@@ -210,6 +210,22 @@ def test_a_grown_plan_equals_a_fresh_run_of_it(tmp_path, scenes, full):
     assert (summary.generated, summary.skipped) == (2, 1)
     assert (out / NAMES[0]).read_bytes() == before
     assert _bytes(out) == files
+
+
+def test_an_ego_cycle_grows_like_the_papers_plan(tmp_path, scenes):
+    plan = EgoCycle(3, ("static", "dynamic"))
+    assert [(p.index, p.ego, p.split) for p in plan] == [(0, "static", "eval"), (1, "dynamic", "eval"), (2, "static", "eval")]
+    assert list(EgoCycle(5, ("dynamic",)))[:2] == list(EgoCycle(2, ("dynamic",)))
+    out = tmp_path / "d"
+    generate(out, scenes, EgoCycle(1, ("static", "dynamic")), TINY, seed=5)
+    before = (out / NAMES[0]).read_bytes()
+    summary = generate(out, scenes, EgoCycle(2, ("static", "dynamic")), TINY, seed=5)
+    assert (summary.generated, summary.skipped) == (1, 1)
+    assert (out / NAMES[0]).read_bytes() == before
+    with pytest.raises(DatasetError, match="refusing to write"):  # another cycle is another plan
+        generate(out, scenes, EgoCycle(3, ("dynamic",)), TINY, seed=5)
+    with pytest.raises(ValueError, match="egos"):
+        EgoCycle(2, ("parked",))
 
 
 def test_a_smaller_plan_is_refused(tmp_path, scenes, full):

@@ -3,6 +3,7 @@ and the detections' own provenance."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -110,28 +111,52 @@ def test_a_target_behind_a_reflector_has_no_path_through_it():
 
 
 @pytest.mark.slow
-def test_the_precheck_never_rules_out_a_window_the_simulation_finds(b1, b2):
+def test_the_precheck_never_rules_out_a_frame_the_simulation_sees(b1, b2):
+    from sim.conflict import sample_conflict
     from sim.families import builtin_family, sample_member
     from sim.radar import radar_preset
-    from sim.window import measure_window, window_limit
+    from sim.window import frame_limits, measure_window, sight, window_limit
 
-    ruled, found = 0, 0
+    found = 0
     for i, (kind, speed) in enumerate([("corner", 0.0), ("cpta", 10.0), ("corner", 20.0), ("cpna", 30.0), ("cpnco", 20.0)]):
         cfg = SamplerConfig(conflict=ConflictConfig(kind=kind, ego_speed_kmh=speed))
-        from sim.conflict import sample_conflict
-
         rng = np.random.default_rng(i)
         scenes = {"B1": b1.spec, "B2": b2.spec, "cross": sample_member(builtin_family("cross"), rng)[0]}
         scenario = sample_conflict(scenes, speed, cfg, rng)
         for preset in ("paper", "mrr"):
             sim = Simulator(scenario, SimulationConfig(radar=radar_preset(preset)), seed=i)
-            limit = window_limit(sim, 0)
-            w = measure_window(sim, 0, lambda k: np.random.default_rng([i, k]))
-            found += w.nlos_frames > 0
-            if limit is not None:
-                ruled += 1
-                assert w.nlos_frames == 0, (kind, speed, preset, limit)
+            seen = sight(sim, 0)
+            codes = frame_limits(sim, 0, sim.frame_times())
+            full = measure_window(sim, 0, lambda k: np.random.default_rng([i, k]), known=seen)
+            pruned = measure_window(sim, 0, lambda k: np.random.default_rng([i, k]), known=seen, candidates=codes == 0)
+            found += full.nlos_frames > 0
+            # the pruned trace is a subset of the full one: the same count means no seen frame was ruled out
+            assert pruned.nlos_frames == full.nlos_frames, (kind, speed, preset)
+            assert np.isclose(pruned.lead, full.lead, equal_nan=True)
+            assert pruned.traced <= full.traced
+            if window_limit(sim, 0, known=seen) is not None:
+                assert full.nlos_frames == 0, (kind, speed, preset)
     assert found >= 2  # the check was put to the test
+
+
+def test_frame_limits_name_the_first_test_each_frame_fails(b1):
+    from sim.conflict import sample_conflict
+    from sim.window import LIMITS, frame_limits
+
+    cfg = SamplerConfig(conflict=ConflictConfig(kind="cpta", ego_speed_kmh=10.0))
+    scenario = sample_conflict({"B1": b1.spec}, 10.0, cfg, np.random.default_rng(0))
+    sim = Simulator(scenario, SimulationConfig(), seed=0)
+    times = sim.frame_times()
+    codes = frame_limits(sim, 0, times)
+    assert codes.shape == times.shape and set(np.unique(codes)) <= set(range(len(LIMITS) + 1))
+    # a radar that reaches 1 m sees nothing by reflection: every frame fails the range test
+    short = Simulator(scenario, SimulationConfig(radar=dataclasses.replace(SimulationConfig().radar, range_bins=14)), seed=0)
+    assert (frame_limits(short, 0, times) == 1).all()
+    # an impossible threshold fails every frame that passed the geometry at the SNR test
+    deaf = Simulator(scenario, SimulationConfig(radar=dataclasses.replace(SimulationConfig().radar, detection_snr_db=100.0)), seed=0)
+    deaf_codes = frame_limits(deaf, 0, times)
+    assert (deaf_codes[codes == 0] == 3).all() and (deaf_codes != 0).all()
+    assert (codes == 0).any()
 
 
 def test_nlos_lead_keeps_only_scenarios_whose_file_holds_that_window(b1):
@@ -154,3 +179,18 @@ def test_an_impossible_window_names_the_limit_and_the_largest_lead(b2):
         simulate_scenario(PlannedScenario(0, "dynamic", "eval"), {"B2": b2.spec}, cfg, seed=0)
     msg = str(info.value)
     assert "with an NLOS lead in [3, 10] s" in msg and "ruled out by range" in msg and "the largest lead found" in msg
+
+
+def test_sight_until_emerged_agrees_up_to_the_emergence(b1):
+    from sim.conflict import sample_conflict
+    from sim.window import sight
+
+    cfg = SamplerConfig(conflict=ConflictConfig(kind="cpta", ego_speed_kmh=10.0))
+    scenario = sample_conflict({"B1": b1.spec}, 10.0, cfg, np.random.default_rng(2))
+    sim = Simulator(scenario, SimulationConfig(), seed=0)
+    los, near = sight(sim, 0)
+    short_los, short_near = sight(sim, 0, until_emerged=True)
+    assert los.any()  # the pedestrian emerges, so the short run stops early
+    e = int(np.argmax(los))
+    assert np.array_equal(short_los[:e + 1], los[:e + 1]) and np.array_equal(short_near[:e], near[:e])
+    assert short_los[e:].all() and int(np.argmax(short_los)) == e
