@@ -23,6 +23,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from sim.families import FamilySpec, builtin_family, load_family
+from sim.dataset import MANIFEST, read_manifest
 from sim.generate import GenerationConfig, generate
 from sim.labels import N_CLASSES
 from sim.provenance import git_commit, versions
@@ -213,11 +214,15 @@ def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: S
     for value, (families, generation) in wrap(list(zip(values, variants)), total=len(values), desc=f"sweep {param}"):
         data = out / "data" / f"{param}={value}"
         total = cfg.scenarios
+        # a re-run replays the growth on the scenarios already there, so it scores what a fresh run would
+        made = int(read_manifest(data, require_complete=False)["total"]) if (data / MANIFEST).exists() else 0
         while True:
-            generate(data, families, _plan(cfg, param, total), generation, cfg.seed, workers=cfg.workers,
+            made = max(made, total)
+            generate(data, families, _plan(cfg, param, made), generation, cfg.seed, workers=cfg.workers,
                      header={"created_by": "nlos sweep"},
                      progress=lambda it, total: wrap(it, total=total, desc=f"{param}={value} generate"))
-            sequences = open_dataset(data)
+            files = {e["file"] for e in read_manifest(data)["scenarios"] if e["index"] < total}
+            sequences = [seq for seq in open_dataset(data) if seq.name in files]
             frames = window_report(seq.extra["window"] for seq in sequences if "window" in seq.extra)["nlos_pedestrian_frames"]
             if frames >= cfg.min_nlos_frames or total >= cfg.max_scenarios:
                 break
