@@ -523,7 +523,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     cfg = load_over(SweepConfig, SweepConfig(), args.config)
     cfg = dataclasses.replace(cfg, **{k: v for k, v in (("scenarios", args.scenarios), ("seed", args.seed), ("workers", args.workers),
                                                          ("min_nlos_frames", args.min_nlos_frames),
-                                                         ("max_scenarios", args.max_scenarios)) if v is not None})
+                                                         ("max_scenarios", args.max_scenarios),
+                                                         ("grow_on", args.grow_on)) if v is not None})
     cfg = dataclasses.replace(cfg, generation=_with_conflict(_with_radar(cfg.generation, args.radar), args.conflict, None))
     result = run_sweep(args.param, args.values, args.run, args.out, cfg, family=args.family,
                        progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=desc.startswith("sweep")),
@@ -711,6 +712,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--min-nlos-frames", type=_integer(0), metavar="N",
                    help="grow each value's scenarios until they hold N NLOS pedestrian-frames (up to --max-scenarios)")
     p.add_argument("--max-scenarios", type=_integer(1), metavar="N", help="with --min-nlos-frames: at most N scenarios per value (default 400)")
+    p.add_argument("--grow-on", choices=("observed", "scored"),
+                   help="what --min-nlos-frames counts: frames a hidden pedestrian is NLOS-observed in (one detection; "
+                        "the default) or those the localization scores (min_points points or more)")
     _seed_argument(p, "seed of the scenarios, the same at every value (default 0)")
     p.add_argument("--workers", type=_integer(1, 256), help="worker processes for the generation")
     p.add_argument("--config", type=_file, help="sweep configuration (TOML: SweepConfig fields: [generation], [bench], ego, ...)")

@@ -33,7 +33,7 @@ from sim.stats import window_report
 from sim.schema import ConfigError, FieldError, Schema, spec, to_dict
 
 from .bench.config import BenchConfig
-from .bench.localize import localize
+from .bench.localize import localize, scored_nlos_frames
 from .tables import Interval, jsonable, write_table
 from .datasets import open_dataset
 from .metrics import macro_f1_interval, point_metrics
@@ -60,12 +60,16 @@ METRICS = ("los_error_m", "nlos_error_m", "nlos_recall", "false_positives_per_fr
 class SweepConfig(Schema):
     """``scenarios`` per value (alternately ego-static and ego-dynamic, or all of ``ego``); with
     ``min_nlos_frames``, a value's scenarios grow past ``scenarios`` until they hold that many
-    NLOS pedestrian-frames (:func:`sim.stats.window_report`) or reach ``max_scenarios``;
+    NLOS pedestrian-frames or reach ``max_scenarios``: ``grow_on = "observed"`` counts the frames
+    a hidden pedestrian is NLOS-observed in (one detection through a wall,
+    :func:`sim.stats.window_report`), ``"scored"`` those the localization scores (hidden, with
+    ``bench.min_points`` points or more, :func:`nlos.bench.localize.scored_nlos_frames`);
     ``bench``: how frames are localized and scored (gate, ``min_points``, tracer and baselines)."""
 
     scenarios: int = spec(8, min=1, max=100_000)
     min_nlos_frames: int = spec(0, min=0, max=10_000_000)
     max_scenarios: int = spec(400, min=1, max=100_000)
+    grow_on: str = spec("observed", choices=("observed", "scored"))
     seed: int = spec(0, min=0)
     workers: int = spec(1, min=1, max=256)
     ego: str = spec("both", choices=("both", "static", "dynamic"))
@@ -223,7 +227,8 @@ def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: S
                      progress=lambda it, total: wrap(it, total=total, desc=f"{param}={value} generate"))
             files = {e["file"] for e in read_manifest(data)["scenarios"] if e["index"] < total}
             sequences = [seq for seq in open_dataset(data) if seq.name in files]
-            frames = window_report(seq.extra["window"] for seq in sequences if "window" in seq.extra)["nlos_pedestrian_frames"]
+            frames = (scored_nlos_frames(sequences, cfg.bench.min_points) if cfg.grow_on == "scored" else
+                      window_report(seq.extra["window"] for seq in sequences if "window" in seq.extra)["nlos_pedestrian_frames"])
             if frames >= cfg.min_nlos_frames or total >= cfg.max_scenarios:
                 break
             total = _grown(total, frames, cfg)

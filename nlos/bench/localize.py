@@ -24,7 +24,7 @@ from ..tracer import SOURCE_MIRRORED, Estimates, trace, trace_with_walls
 from ..train import TrainConfig
 from .config import BenchConfig
 
-__all__ = ["METHODS", "LAYOUTS", "FigureFrame", "Localization", "LocalizedFrame", "localized_frames", "localize"]
+__all__ = ["METHODS", "LAYOUTS", "FigureFrame", "Localization", "LocalizedFrame", "localized_frames", "localize", "scored_nlos_frames"]
 
 #: Localizers scored on every held-out frame.
 METHODS = ("proposed", "fixed_geometry", "scheiner", "park")
@@ -84,6 +84,24 @@ class Localization:
 def _supported(instance: np.ndarray, mask: np.ndarray, n: int, min_points: int) -> np.ndarray:
     """(n,) whether each pedestrian has at least ``min_points`` of the masked points."""
     return np.bincount(instance[mask & (instance >= 0)], minlength=n)[:n] >= min_points
+
+
+def _observed(instance: np.ndarray, label: np.ndarray, n: int, min_points: int) -> np.ndarray:
+    """(n,) whether the radar returned at least ``min_points`` pedestrian points (any bounce) from
+    each pedestrian: the pedestrian-frames a localization scores."""
+    return _supported(instance, (label >= 1) & (label <= 3), n, min_points)
+
+
+def scored_nlos_frames(sequences: list[Sequence], min_points: int) -> int:
+    """The NLOS pedestrian-frames :func:`localize` scores in ``sequences``: hidden pedestrians
+    (``ped_nlos``) the radar returned at least ``min_points`` pedestrian points from (any bounce)."""
+    total = 0
+    for seq in sequences:
+        n = seq.ped_position.shape[1]
+        for k in range(seq.n_frames):
+            sl = seq.frame(k)
+            total += int((_observed(seq.radar_instance[sl], seq.labels[sl], n, min_points) & seq.ped_nlos[k]).sum())
+    return total
 
 
 def _walls_in_radar(seq: Sequence, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -160,7 +178,7 @@ def localized_frames(model: torch.nn.Module, cfg: TrainConfig, sequences: list[S
         inst = seq.radar_instance[sl]
         lab = seq.labels[sl]
         # a pedestrian counts where the radar returned at least min_points from it this frame
-        observed = _supported(inst, (lab >= 1) & (lab <= 3), len(truth), bench.min_points)
+        observed = _observed(inst, lab, len(truth), bench.min_points)
         # directly observed: as many 1st-bounce points as any localizer needs for a cluster (a
         # single limb return past a wall end is not yet an observation a LOS detector could use)
         direct = _supported(inst, lab == 1, len(truth), bench.min_points)

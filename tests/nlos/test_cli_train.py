@@ -103,10 +103,17 @@ def test_a_sweep_grows_a_value_towards_its_nlos_frames(tiny_dataset, tiny_config
     summary = json.loads((out / "sweep_ego_speed_run.json").read_text())
     assert summary["rows"][0]["scenarios"] == 2 and summary["family"] == "cross, t_junction"
     assert len(list((out / "data" / "ego_speed=10.0").glob("scenario_*.npz"))) == 2
+    # the frames the localization scored, counted from the data alone (what --grow-on scored grows by)
+    from nlos.bench.localize import scored_nlos_frames
+    from nlos.datasets import open_dataset
+
+    row = summary["rows"][0]
+    assert scored_nlos_frames(open_dataset(out / "data" / "ego_speed=10.0"), 3) == \
+        row["proposed.static.nlos_pedestrian_frames"] + row["proposed.dynamic.nlos_pedestrian_frames"]
     # a re-run starts from the scenarios there and scores what the first run scored
     assert main(["sweep", "ego_speed", "--values", "10", "--run", str(run), "--config", str(cfg), "--out", str(out),
                  "--family", "cross", "t_junction", "--conflict", "cpna", "--scenarios", "1", "--min-nlos-frames", "100000",
-                 "--max-scenarios", "2"]) == 0
+                 "--max-scenarios", "2", "--grow-on", "scored"]) == 0
     assert json.loads((out / "sweep_ego_speed_run.json").read_text())["rows"] == summary["rows"]
 
 
