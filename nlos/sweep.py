@@ -30,12 +30,13 @@ from sim.provenance import git_commit, versions
 from sim.scenario import EgoCycle
 from sim.scene import BUILTIN_MATERIALS
 from sim.stats import window_report
-from sim.schema import ConfigError, FieldError, Schema, spec, to_dict
+from sim.schema import ConfigError, spec, to_dict
 
-from .bench.config import BenchConfig
+from .bench.config import BenchConfig, Growth
 from .bench.localize import localize, scored_nlos_frames
 from .tables import Interval, jsonable, write_table
-from .datasets import open_dataset
+from .datasets.base import Sequence as Recording
+from .datasets.synthetic import read_synthetic
 from .metrics import macro_f1_interval, point_metrics
 from .train import load_run
 
@@ -57,28 +58,16 @@ METRICS = ("los_error_m", "nlos_error_m", "nlos_recall", "false_positives_per_fr
 
 
 @dataclass(frozen=True)
-class SweepConfig(Schema):
-    """``scenarios`` per value (alternately ego-static and ego-dynamic, or all of ``ego``); with
-    ``min_nlos_frames``, a value's scenarios grow past ``scenarios`` until they hold that many
-    NLOS pedestrian-frames or reach ``max_scenarios``: ``grow_on = "observed"`` counts the frames
-    a hidden pedestrian is NLOS-observed in (one detection through a wall,
-    :func:`sim.stats.window_report`), ``"scored"`` those the localization scores (hidden, with
-    ``bench.min_points`` points or more, :func:`nlos.bench.localize.scored_nlos_frames`);
-    ``bench``: how frames are localized and scored (gate, ``min_points``, tracer and baselines)."""
+class SweepConfig(Growth):
+    """:class:`~nlos.bench.config.Growth`: the scenarios per value (alternately ego-static and
+    ego-dynamic, or all of ``ego``); ``bench``: how frames are localized and scored (gate,
+    ``min_points``, tracer and baselines)."""
 
-    scenarios: int = spec(8, min=1, max=100_000)
-    min_nlos_frames: int = spec(0, min=0, max=10_000_000)
-    max_scenarios: int = spec(400, min=1, max=100_000)
-    grow_on: str = spec("observed", choices=("observed", "scored"))
     seed: int = spec(0, min=0)
     workers: int = spec(1, min=1, max=256)
     ego: str = spec("both", choices=("both", "static", "dynamic"))
     generation: GenerationConfig = spec(factory=GenerationConfig)
     bench: BenchConfig = spec(factory=lambda: BenchConfig(figure_frames=0))
-
-    def _check(self) -> None:
-        if self.min_nlos_frames and self.max_scenarios < self.scenarios:
-            raise FieldError("max_scenarios", f"expected at least scenarios ({self.scenarios}), got {self.max_scenarios}")
 
 
 #: How much a value's scenarios may grow in one step towards ``min_nlos_frames`` (the first
@@ -214,31 +203,35 @@ def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: S
         changed = [variant(param, v, base, cfg.generation) for base in bases]
         variants.append(({fam.family: fam for fam, _ in changed}, changed[0][1]))
     out.mkdir(parents=True, exist_ok=True)
+    counted = "NLOS-observed pedestrian-frames" if cfg.grow_on == "observed" else "scored NLOS pedestrian-frames"
     rows = []
     for value, (families, generation) in wrap(list(zip(values, variants)), total=len(values), desc=f"sweep {param}"):
         data = out / "data" / f"{param}={value}"
         total = cfg.scenarios
         # a re-run replays the growth on the scenarios already there, so it scores what a fresh run would
         made = int(read_manifest(data, require_complete=False)["total"]) if (data / MANIFEST).exists() else 0
+        read: dict[str, Recording] = {}  # each file is read once, however often the value grows
         while True:
             made = max(made, total)
             generate(data, families, _plan(cfg, param, made), generation, cfg.seed, workers=cfg.workers,
                      header={"created_by": "nlos sweep"},
                      progress=lambda it, total: wrap(it, total=total, desc=f"{param}={value} generate"))
-            files = {e["file"] for e in read_manifest(data)["scenarios"] if e["index"] < total}
-            sequences = [seq for seq in open_dataset(data) if seq.name in files]
+            files = [e["file"] for e in read_manifest(data)["scenarios"] if e["index"] < total]
+            read.update((seq.name, seq) for seq in read_synthetic(data, files={f for f in files if f not in read}))
+            sequences = [read[f] for f in files]
             frames = (scored_nlos_frames(sequences, cfg.bench.min_points) if cfg.grow_on == "scored" else
                       window_report(seq.extra["window"] for seq in sequences if "window" in seq.extra)["nlos_pedestrian_frames"])
             if frames >= cfg.min_nlos_frames or total >= cfg.max_scenarios:
                 break
             total = _grown(total, frames, cfg)
-            log(f"{param} = {value}: {frames} NLOS pedestrian-frames of the {cfg.min_nlos_frames} asked for; "
+            log(f"{param} = {value}: {frames} {counted} of the {cfg.min_nlos_frames} asked for; "
                 f"growing to {total} scenarios")
         loc = localize(model, tcfg, sequences, cfg.bench, lambda it, total, desc: wrap(it, total=total, desc=f"{param}={value} {desc}"),
                        cluster="scenario")
         rows.append(_row(value, loc, loc.early, sequences))
         r = loc.scores["proposed"]
-        log(f"{param} = {value}: {len(sequences)} scenarios, {rows[-1]['window.nlos_pedestrian_frames']} NLOS pedestrian-frames"
+        log(f"{param} = {value}: {len(sequences)} scenarios, {rows[-1]['window.nlos_pedestrian_frames']} NLOS-observed and "
+            f"{scored_nlos_frames(sequences, cfg.bench.min_points)} scored NLOS pedestrian-frames"
             f"{' (fewer than asked for: max_scenarios reached)' if frames < cfg.min_nlos_frames else ''}, physical lead "
             f"{rows[-1]['window.lead_median_s']:.2f} s (median), NLOS recall {r['static']['nlos_recall']:.2f} static / {r['dynamic']['nlos_recall']:.2f} dynamic, "
             f"NLOS error {r['static']['nlos_error_m']:.2f} / {r['dynamic']['nlos_error_m']:.2f} m, "
@@ -246,7 +239,7 @@ def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: S
     columns = list(rows[0])
     where = ", ".join(sorted({b.family for b in bases}))
     count = (f"{cfg.scenarios} scenarios per value" if not cfg.min_nlos_frames else
-             f"{cfg.scenarios}-{cfg.max_scenarios} scenarios per value to reach {cfg.min_nlos_frames} NLOS pedestrian-frames")
+             f"{cfg.scenarios}-{cfg.max_scenarios} scenarios per value to reach {cfg.min_nlos_frames} {counted}")
     conflict = cfg.generation.sampler.conflict
     kind = f" {conflict.kind} conflicts" + (f" (NLOS lead in [{conflict.nlos_lead_s[0]:g}, {conflict.nlos_lead_s[1]:g}] s)"
                                            if conflict.nlos_lead_s else "") if conflict is not None else ""

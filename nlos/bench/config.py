@@ -16,25 +16,46 @@ from ..baselines.scheiner import ScheinerConfig
 from ..tracer import TracerConfig
 from ..train import QUICK, TrainConfig
 
-__all__ = ["BenchConfig", "StressConfig", "QUICK_BENCH", "FULL_BENCH", "load_bench_config"]
+__all__ = ["BenchConfig", "Growth", "StressConfig", "QUICK_BENCH", "FULL_BENCH", "load_bench_config"]
 
 
 @dataclass(frozen=True)
-class StressConfig(Schema):
+class Growth(Schema):
+    """How many scenarios each value of a sweep gets: ``scenarios``, grown past it until they
+    hold ``min_nlos_frames`` NLOS pedestrian-frames (0: no growth) or reach ``max_scenarios``.
+    ``grow_on`` says which frames count: ``"observed"`` those a hidden pedestrian is NLOS-observed
+    in (one detection through a wall, :func:`sim.stats.window_report`), ``"scored"`` those the
+    localization scores (hidden, with ``min_points`` points or more,
+    :func:`nlos.bench.localize.scored_nlos_frames`)."""
+
+    scenarios: int = spec(8, min=1, max=100_000)
+    min_nlos_frames: int = spec(0, min=0, max=10_000_000)
+    max_scenarios: int = spec(400, min=1, max=100_000)
+    grow_on: str = spec("observed", choices=("observed", "scored"))
+
+    def _check(self) -> None:
+        if self.min_nlos_frames and self.max_scenarios < self.scenarios:
+            raise FieldError("max_scenarios", f"expected at least scenarios ({self.scenarios}), got {self.max_scenarios}")
+
+    def growth(self) -> Growth:
+        """These four fields alone (what a subclass hands to a sweep)."""
+        return Growth(**{f.name: getattr(self, f.name) for f in dataclasses.fields(Growth)})
+
+
+@dataclass(frozen=True)
+class StressConfig(Growth):
     """The bench's stress test: ``nlos sweep ego_speed`` (:mod:`nlos.sweep`) with the trained
     fusion model on ``conflict`` scenarios (its kind, window and background; its own valid
-    ``ego_speed_kmh`` gives way to each of ``speeds_kmh``) drawn from every family of ``families``; ``scenarios`` per speed (0: no stress
-    test), grown until each speed holds ``min_nlos_frames`` NLOS pedestrian-frames or
-    ``max_scenarios``."""
+    ``ego_speed_kmh`` gives way to each of ``speeds_kmh``) drawn from every family of
+    ``families``; :class:`Growth` per speed (``scenarios = 0``: no stress test)."""
 
+    scenarios: int = spec(2, min=0, max=100_000)
     conflict: ConflictConfig = spec(factory=ConflictConfig)
     speeds_kmh: tuple[float, ...] = spec((0.0, 20.0), min=0.0, max=60.0, min_length=1)
     families: tuple[str, ...] = FAMILIES
-    scenarios: int = spec(2, min=0, max=100_000)
-    min_nlos_frames: int = spec(0, min=0, max=10_000_000)
-    max_scenarios: int = spec(160, min=1, max=100_000)
 
     def _check(self) -> None:
+        super()._check()
         for v in self.speeds_kmh:
             try:
                 dataclasses.replace(self.conflict, ego_speed_kmh=v)
@@ -43,8 +64,6 @@ class StressConfig(Schema):
         unknown = [f for f in self.families if f not in FAMILIES]
         if unknown or not self.families:
             raise FieldError("families", f"expected some of {', '.join(FAMILIES)}, got {list(self.families)}")
-        if self.min_nlos_frames and self.max_scenarios < self.scenarios:
-            raise FieldError("max_scenarios", f"expected at least scenarios ({self.scenarios}), got {self.max_scenarios}")
 
 
 @dataclass(frozen=True)
@@ -118,7 +137,7 @@ FULL_BENCH = BenchConfig(
     closed_loop_scenarios=3,
     # the paper's radar sees no window above about 30 km/h (benchmarks/results/nlos_window.json)
     stress=StressConfig(conflict=ConflictConfig(nlos_lead_s=(0.1, 60.0)), speeds_kmh=(0.0, 10.0, 20.0, 30.0), scenarios=16,
-                        min_nlos_frames=200),
+                        min_nlos_frames=200, max_scenarios=160),
 )
 
 

@@ -174,8 +174,7 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
 
         st = cfg.stress
         sampler = dataclasses.replace(cfg.generation.sampler, conflict=st.conflict)
-        sweep = SweepConfig(scenarios=st.scenarios, min_nlos_frames=st.min_nlos_frames, max_scenarios=st.max_scenarios,
-                            seed=cfg.seed, workers=cfg.workers, generation=dataclasses.replace(cfg.generation, sampler=sampler),
+        sweep = SweepConfig(**dataclasses.asdict(st.growth()), seed=cfg.seed, workers=cfg.workers, generation=dataclasses.replace(cfg.generation, sampler=sampler),
                             bench=cfg)
         state["stress"] = run_sweep("ego_speed", list(st.speeds_kmh), out / "runs" / "proposed", out / "stress", sweep,
                                     family=st.families, progress=lambda it, total, desc: wrap(it, total=total, desc=f"stress {desc}"),

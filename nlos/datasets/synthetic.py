@@ -49,13 +49,19 @@ def _window(meta: dict, f) -> dict:
             "nlos_frames": hidden_seen.sum(axis=0), "speed_kmh": float(round(speed, 1)), "conflict": conflict}
 
 
-def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None) -> list[Sequence]:
-    """Every scenario of a dataset directory (in manifest order), optionally only some splits."""
+def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None,
+                   files: set[str] | None = None) -> list[Sequence]:
+    """Every scenario of a dataset directory (in manifest order), optionally only some splits or
+    only the scenario files named in ``files`` (none named: none read; a name the manifest lacks:
+    :class:`~sim.dataset.DatasetError`)."""
     path = Path(path)
     manifest = read_manifest(path)
+    missing = sorted(set(files or ()) - {e["file"] for e in manifest["scenarios"]})
+    if missing:
+        raise DatasetError(f"{path}: no scenario {missing[0]!r} in the manifest")
     out = []
     for entry in manifest["scenarios"]:
-        if splits is not None and entry["split"] not in splits:
+        if (splits is not None and entry["split"] not in splits) or (files is not None and entry["file"] not in files):
             continue
         with read_scenario(path / entry["file"]) as f:
             meta = f.meta
@@ -97,6 +103,6 @@ def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None) -> l
             if "lidar_frame" in f:
                 seq.lidar_offsets, seq.lidar_points = _lidar_in_radar_frame(f, len(seq.time))
         out.append(seq)
-    if not out:
+    if not out and files is None:
         raise DatasetError(f"{path}: no scenarios{' in splits ' + ', '.join(splits) if splits else ''}")
     return out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import pytest
@@ -127,6 +128,22 @@ def test_the_growth_step_aims_past_the_target_and_is_bounded():
     assert _grown(300, 1, cfg) == 400
     with pytest.raises(ConfigError, match="max_scenarios"):
         SweepConfig(scenarios=10, min_nlos_frames=5, max_scenarios=4)
+
+
+def test_the_stress_test_hands_its_growth_to_the_sweep_unchanged():
+    from nlos.bench.config import Growth, StressConfig
+    from nlos.sweep import SweepConfig
+
+    st = StressConfig(scenarios=3, min_nlos_frames=50, max_scenarios=9, grow_on="scored")
+    sweep = SweepConfig(**dataclasses.asdict(st.growth()))
+    assert st.growth() == Growth(3, 50, 9, "scored")
+    assert (sweep.scenarios, sweep.min_nlos_frames, sweep.max_scenarios, sweep.grow_on) == (3, 50, 9, "scored")
+    # one rule for both: fewer allowed than the first round holds is refused, naming the field
+    with pytest.raises(ConfigError, match="StressConfig.*max_scenarios"):
+        StressConfig(scenarios=10, min_nlos_frames=5, max_scenarios=4)
+    assert StressConfig(scenarios=0).scenarios == 0  # no stress test; a sweep needs one scenario
+    with pytest.raises(ConfigError, match="scenarios"):
+        SweepConfig(scenarios=0)
 
 
 def test_a_speed_sweep_of_conflict_scenarios_sets_the_conflict_speed():

@@ -56,3 +56,16 @@ def test_specs_route_by_kind(tmp_path, lidar_dataset):
         parse_spec("nuscenes:/data")
     with pytest.raises(DatasetError, match="in splits eval"):
         open_dataset(lidar_dataset, ("eval",))
+
+
+def test_files_reads_only_the_named_scenarios_in_manifest_order(tiny_dataset):
+    from nlos.datasets.synthetic import read_synthetic
+
+    every = read_synthetic(tiny_dataset)
+    names = [s.name for s in every]
+    some = read_synthetic(tiny_dataset, files={names[2], names[0]})
+    assert [s.name for s in some] == [names[0], names[2]]
+    assert np.array_equal(some[1].points, every[2].points)
+    assert read_synthetic(tiny_dataset, files=set()) == []
+    with pytest.raises(DatasetError, match="scenario_99999.npz"):
+        read_synthetic(tiny_dataset, files={"scenario_99999.npz"})
