@@ -234,7 +234,7 @@ def inference_figures(threads: int, frames: int) -> dict:
 
     from nlos.data import FrameDataset, collate
     from nlos.datasets import open_dataset
-    from nlos.model import FusionModel, count_parameters
+    from nlos.models import FusionModel, count_parameters
     from nlos.tracer import trace
     from nlos.train import TrainConfig
     from sim.generate import GenerationConfig, generate

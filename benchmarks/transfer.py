@@ -45,7 +45,6 @@ from nlos.checkpoint import LAST, load_checkpoint  # noqa: E402
 from nlos.datasets import Sequence, open_dataset  # noqa: E402
 from nlos.finetune import InitConfig  # noqa: E402
 from nlos.metrics import point_metrics  # noqa: E402
-from nlos.model import build_model  # noqa: E402
 from nlos.train import HELD_OUT, QUICK, TRAIN_SPLITS, TrainConfig, load_run, train  # noqa: E402
 from sim.families import FAMILIES, FamilySpec, builtin_family, load_family  # noqa: E402
 from sim.generate import GenerationConfig, generate  # noqa: E402
@@ -90,7 +89,7 @@ def model_config(epochs: int, seed: int) -> TrainConfig:
 
 def _final_model(run: Path, cfg: TrainConfig) -> torch.nn.Module:
     """The weights after a run's last epoch (``last.pt``), not the epoch its held-out scores chose."""
-    model = build_model(cfg)
+    model = cfg.build()
     model.load_state_dict(load_checkpoint(run / LAST)["model"])
     return model.eval()
 

@@ -33,7 +33,7 @@ _EXPORTS = {
     "open_dataset": "nlos.datasets", "Sequence": "nlos.datasets",
     "TrainConfig": "nlos.train", "QUICK": "nlos.train", "load_run": "nlos.train",
     "evaluate_model": "nlos.train",
-    "build_model": "nlos.model", "FusionModel": "nlos.model", "ModelConfig": "nlos.model",
+    "build_model": "nlos.models", "FusionModel": "nlos.models", "ModelConfig": "nlos.models",
     "BevConfig": "nlos.bev", "DataConfig": "nlos.data", "FrameDataset": "nlos.data",
     "trace": "nlos.tracer", "trace_with_walls": "nlos.tracer", "TracerConfig": "nlos.tracer", "Estimates": "nlos.tracer",
     "LocalizationScore": "nlos.metrics", "point_metrics": "nlos.metrics",

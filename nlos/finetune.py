@@ -30,7 +30,7 @@ if TYPE_CHECKING:  # torch is loaded on first use: the command line reads PARTS 
 
 __all__ = ["PARTS", "InitConfig", "Source", "Match", "read_source", "initialise", "freeze", "train_mode", "param_groups"]
 
-#: Parts of the fusion model (:class:`nlos.model.FusionModel`) by the name prefixes of their
+#: Parts of the fusion model (:class:`nlos.models.FusionModel`) by the name prefixes of their
 #: tensors: ``--freeze`` takes these names.
 PARTS: dict[str, tuple[str, ...]] = {
     "radar_encoder": ("radar.",),

@@ -34,7 +34,8 @@ from .data import DataConfig, FrameDataset, collate
 from .datasets import Sequence, open_dataset
 from .finetune import InitConfig, freeze, initialise, param_groups, read_source, train_mode
 from .metrics import confusion, point_metrics, surface_metrics
-from .model import ARCHITECTURES, ModelConfig, build_model, count_parameters, macs_per_frame
+from .models import (ARCHITECTURES, ModelConfig, PointNet2Config, PointTransformerConfig, build_model, count_parameters,
+                     macs_per_frame)
 
 __all__ = ["TrainConfig", "QUICK", "load_train_config", "train", "load_run", "predict", "evaluate_model", "ablation_configs",
            "TRAIN_SPLITS", "HELD_OUT"]
@@ -49,8 +50,9 @@ HELD_OUT = ("val", "eval", "test")
 class TrainConfig(Schema):
     """Optimisation and loss settings, with the data and model configurations.
 
-    ``architecture``: the fusion model, or a baseline point classifier (Kraus et al.'s
-    PointNet++, Wu et al.'s point transformer) with its default size; ``aux_loss``: the semantic
+    ``architecture``: the fusion model (sized by ``model``), or a baseline point classifier
+    (Kraus et al.'s PointNet++ sized by ``pointnet2``, Wu et al.'s point transformer by
+    ``point_transformer``); ``aux_loss``: the semantic
     auxiliary loss (supp. Table 4 "w/o Aux loss" turns it off); ``class_weighting``: cross-entropy
     weights ``(median freq / freq)^0.5`` for the rare classes; ``train_frame_stride``: train on
     every n-th frame only (quick ablations); ``init``: the weights the run starts from, the parts
@@ -59,6 +61,8 @@ class TrainConfig(Schema):
 
     data: DataConfig = spec(factory=DataConfig)
     model: ModelConfig = spec(factory=ModelConfig)
+    pointnet2: PointNet2Config = spec(factory=PointNet2Config)
+    point_transformer: PointTransformerConfig = spec(factory=PointTransformerConfig)
     architecture: str = spec("fusion", choices=ARCHITECTURES)
     epochs: int = spec(20, min=1, max=10000)
     batch_size: int = spec(8, min=1, max=1024)
@@ -72,6 +76,15 @@ class TrainConfig(Schema):
     train_frame_stride: int = spec(1, min=1, max=1000)
     eval_frame_stride: int = spec(1, min=1, max=1000)
     init: InitConfig = spec(factory=InitConfig)
+
+    @property
+    def network(self) -> ModelConfig | PointNet2Config | PointTransformerConfig:
+        """The configuration of the network ``architecture`` names."""
+        return self.model if self.architecture == "fusion" else getattr(self, self.architecture)
+
+    def build(self) -> torch.nn.Module:
+        """A fresh network of ``architecture`` on the data's grid."""
+        return build_model(self.architecture, self.network, self.data.bev)
 
     @property
     def uses_camera(self) -> bool:
@@ -286,7 +299,7 @@ def train(
         claim_run(out, force)
         state = None
     torch.manual_seed(cfg.seed)
-    model = build_model(cfg)
+    model = cfg.build()
     cfg, loaded = _start(model, cfg, state, log)
     n_params = count_parameters(model)
     freeze(model, cfg.init.freeze, loaded)
@@ -379,7 +392,7 @@ def load_run(run: str | Path) -> tuple[torch.nn.Module, TrainConfig, dict]:
         cfg = from_dict(TrainConfig, ckpt["config"], source=f"{path} (its config)")
     except ConfigError as exc:
         raise RunError(str(exc)) from None
-    model = build_model(cfg)
+    model = cfg.build()
     try:
         model.load_state_dict(ckpt["model"])
     except (RuntimeError, TypeError, AttributeError) as exc:
@@ -389,7 +402,7 @@ def load_run(run: str | Path) -> tuple[torch.nn.Module, TrainConfig, dict]:
 
 def ablation_configs(base: TrainConfig, which: Iterable[str]) -> dict[str, TrainConfig]:
     """Named variants: ``table4`` (proposed, w/o camera, w/o aux loss), ``table6`` (Q/K/V)."""
-    from .model import QKV_ASSIGNMENTS
+    from .models import QKV_ASSIGNMENTS
 
     variants: dict[str, TrainConfig] = {}
     for group in which:

@@ -17,7 +17,7 @@ from sim.schema import to_dict
 from ..checkpoint import CHECKPOINT, RunError, load_checkpoint
 from ..data import FrameDataset, collate
 from ..datasets import Sequence
-from ..model import count_parameters, macs_per_frame
+from ..models import count_parameters, macs_per_frame
 from ..train import TRAIN_SPLITS, TrainConfig, load_run, train
 
 __all__ = ["Fitted", "Runs", "data_fingerprint", "finished"]

@@ -13,7 +13,7 @@ from nlos.bench import BenchConfig, run_bench
 from nlos.bench.config import StressConfig
 from nlos.bev import BevConfig
 from nlos.data import DataConfig
-from nlos.model import ModelConfig
+from nlos.models import ModelConfig
 from nlos.train import TrainConfig
 from sim.camera import CameraConfig
 from sim.conflict import ConflictConfig

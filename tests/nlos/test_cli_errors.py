@@ -18,7 +18,6 @@ import pytest
 import torch
 
 from nlos.cli import main
-from nlos.model import build_model
 from nlos.train import TrainConfig
 from sim.schema import from_dict, merge, to_dict
 
@@ -60,7 +59,7 @@ def world(tmp_path_factory, tiny_dataset, tiny_train_toml):
     torch.save({"model": {}, "config": {"epochs": "many"}}, root / "run_badconfig" / "best.pt")
     torch.save({"model": {"sa1.mlp.0.weight": torch.zeros(4, 3)}, "config": {"architecture": "pointnet2"}}, root / "pointnet2.pt")
     wide = from_dict(TrainConfig, merge(tomllib.loads(tiny_train_toml), {"model": {"channels": 12}}), source="wide")
-    torch.save({"model": build_model(wide).state_dict(), "config": to_dict(wide)}, root / "wide.pt")
+    torch.save({"model": wide.build().state_dict(), "config": to_dict(wide)}, root / "wide.pt")
     (root / "run_unsafe").mkdir()
     torch.save({"model": {}, "config": {}, "extra": Path("/etc")}, root / "run_unsafe" / "best.pt")
     (root / "foreign").mkdir()

@@ -17,7 +17,7 @@ from nlos.closedloop import ClosedLoopConfig, Odometer, OnlineLocalizer, run_epi
 from nlos.data import DataConfig, FrameDataset
 from nlos.datasets import open_dataset
 from nlos.labels import radar_poses, radar_velocity
-from nlos.model import ModelConfig, build_model
+from nlos.models import ModelConfig
 from nlos.tracer import TracerConfig
 from nlos.train import TrainConfig
 from sim.actors import EgoSpec, PedestrianSpec
@@ -50,7 +50,7 @@ def test_the_online_localizer_builds_the_samples_of_the_offline_pipeline(tiny_da
     seq = next(s for s in open_dataset(tiny_dataset) if s.ego == "dynamic")
     offline = FrameDataset([seq], cfg.data, use_camera=True)
     torch.manual_seed(0)
-    online = OnlineLocalizer(build_model(cfg), cfg, TracerConfig(), CameraConfig(width=64, height=32))
+    online = OnlineLocalizer(cfg.build(), cfg, TracerConfig(), CameraConfig(width=64, height=32))
     mount = seq.radar_mount
     online.start((mount[0], mount[1], seq.radar_height, math.degrees(mount[2])))
     pose = np.zeros(3)  # one buffer, moved in place frame by frame, as the closed loop's odometer does

@@ -13,7 +13,6 @@ import torch
 
 from nlos.checkpoint import LAST, RunError, load_checkpoint
 from nlos.finetune import InitConfig, initialise, param_groups, read_source
-from nlos.model import build_model
 from nlos.train import QUICK, TrainConfig, load_train_config, train
 from sim.generate import load_generation_config
 from sim.schema import ConfigError, from_dict, merge
@@ -37,7 +36,7 @@ def source_run(tmp_path_factory, tiny_dataset, tiny_train_toml):
 
 def _fresh(cfg: TrainConfig) -> dict[str, torch.Tensor]:
     torch.manual_seed(cfg.seed)
-    return build_model(cfg).state_dict()
+    return cfg.build().state_dict()
 
 
 def test_init_loads_every_tensor_that_fits_and_leaves_the_rest_fresh(source_run, tiny_train_toml):
@@ -46,7 +45,7 @@ def test_init_loads_every_tensor_that_fits_and_leaves_the_rest_fresh(source_run,
     source = read_source(source_run)
     scratch = _fresh(cfg)
     torch.manual_seed(cfg.seed)
-    model = build_model(cfg)
+    model = cfg.build()
     logs: list[str] = []
     match = initialise(model, source, cfg.architecture, log=logs.append)
     src = source.state
@@ -68,10 +67,10 @@ def test_another_architecture_is_refused_naming_its_layers(source_run, tiny_trai
     source = read_source(source_run)
     wider = _config(tiny_train_toml, model={"channels": 12})
     with pytest.raises(RunError, match="another architecture") as info:
-        initialise(build_model(wider), source, wider.architecture)
+        initialise(wider.build(), source, wider.architecture)
     assert "differ in shape: radar.to_full.0.weight [4, 17, 3, 3] in the source, [6, 17, 3, 3] here" in str(info.value)
     with pytest.raises(RunError, match="a fusion checkpoint cannot initialise a pointnet2 model"):
-        initialise(build_model(_config(tiny_train_toml, architecture="pointnet2")), source, "pointnet2")
+        initialise(_config(tiny_train_toml, architecture="pointnet2").build(), source, "pointnet2")
 
 
 def test_a_changed_source_is_refused_by_its_hash(source_run):
@@ -110,7 +109,7 @@ def test_frozen_radar_encoder_is_unchanged_by_training_and_the_run_records_its_s
 
 
 def test_parameter_groups_split_fresh_and_loaded_layers(tiny_train_toml):
-    model = build_model(_config(tiny_train_toml))
+    model = _config(tiny_train_toml).build()
     loaded = [n for n, _ in model.named_parameters() if n.startswith("radar.")]
     fresh_group, loaded_group = param_groups(model, loaded, 1e-3, 0.1)
     assert loaded_group["lr"] == pytest.approx(1e-4) and fresh_group["lr"] == 1e-3
@@ -135,7 +134,7 @@ def test_a_radar_only_source_initialises_a_fusion_model_but_its_camera_branch(so
     train(tiny_dataset, radar_only, _config(tiny_train_toml, **RADAR_ONLY), log=lambda msg: None)
     cfg = _config(tiny_train_toml)
     torch.manual_seed(cfg.seed)
-    model = build_model(cfg)
+    model = cfg.build()
     logs: list[str] = []
     match = initialise(model, read_source(radar_only / "best.pt"), cfg.architecture, log=logs.append)
     assert set(match.fresh) == {n for n in model.state_dict() if n.startswith("camera.")}
@@ -149,7 +148,7 @@ def test_the_documented_pretraining_examples_fit_together():
     radar = gen.simulation.radar
     assert radar.mount == (3.7, 0.7, 0.5, 25.0) and radar.range_resolution == 0.15 and not gen.camera_enabled
     assert cfg.data.bev.covers(radar.max_range, radar.fov_deg) and not cfg.uses_camera
-    build_model(cfg)  # the grid divides into the model's 1/4 resolution
+    cfg.build()  # the grid divides into the model's 1/4 resolution
 
 
 def test_the_documented_paper_split_config_is_the_quick_model_with_its_own_schedule():

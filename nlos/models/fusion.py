@@ -10,25 +10,19 @@ assignment (Eq. 6-7, supp. Table 6) at 1/4 BEV resolution; a decoder back to ful
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from sim.labels import N_CLASSES, N_SEMANTIC
 from sim.schema import FieldError, Schema, spec
 
-from .bev import BevConfig
+from ..bev import BevConfig
+from .outputs import Outputs
+from .points import CELL_INPUTS, cell_inputs, padded_layout
 
-if TYPE_CHECKING:
-    from .train import TrainConfig
-from sim.labels import N_CLASSES, N_SEMANTIC
-
-__all__ = ["ModelConfig", "FusionModel", "Outputs", "ARCHITECTURES", "build_model", "count_parameters", "macs_per_frame",
-           "QKV_ASSIGNMENTS"]
-
-#: Point classifiers: the fusion model and the learned baselines of paper Table 2.
-ARCHITECTURES = ("fusion", "pointnet2", "point_transformer")
+__all__ = ["ModelConfig", "FusionModel", "QKV_ASSIGNMENTS"]
 
 #: supp. Table 6: (query, key, value) modality assignments.
 QKV_ASSIGNMENTS = (
@@ -67,17 +61,6 @@ class ModelConfig(Schema):
             raise FieldError("heads", f"2 * channels ({2 * self.channels}) must be divisible by heads ({self.heads})")
         if not self.use_camera and "camera" in (self.query, self.key, self.value):
             raise FieldError("use_camera", "a radar-only model needs query = key = value = 'radar'")
-
-
-@dataclass
-class Outputs:
-    """``point_logits`` (M, 6) for the batch's query points; ``surface_logits`` (B, H, W), or
-    None for point classifiers without a surface head; ``semantic_logits`` (B, 6, h, w) at 1/8
-    image resolution, or None without a camera."""
-
-    point_logits: torch.Tensor
-    surface_logits: torch.Tensor | None = None
-    semantic_logits: torch.Tensor | None = None
 
 
 def _folded(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> tuple[torch.Tensor, torch.Tensor]:
@@ -133,15 +116,6 @@ class _Residual(nn.Module):
         return F.relu(x + _conv_bn(_conv_bn(x, b[0], b[1], relu=True), b[3], b[4], relu=False))
 
 
-def _point_inputs(points: torch.Tensor, bev: BevConfig) -> torch.Tensor:
-    """Normalised per-point features (N, 7): position, Doppler, RCS, age, offset in the cell."""
-    x, y, v, rcs, age = points.unbind(-1)
-    r = bev.resolution
-    fx = torch.remainder(x - bev.x_min, r) / r - 0.5
-    fy = torch.remainder(y - bev.y_min, r) / r - 0.5
-    return torch.stack([x / 20, y / 20, v / 5, (rcs + 20) / 20, age / 0.5, fx, fy], -1)
-
-
 class RadarEncoder(nn.Module):
     """Accumulated points -> BEV features at 1, 1/2 and 1/4 resolution (C/2, 2C, 2C channels).
 
@@ -152,7 +126,7 @@ class RadarEncoder(nn.Module):
     def __init__(self, bev: BevConfig, hidden: int, channels: int):
         super().__init__()
         self.bev = bev
-        self.point_mlp = nn.Sequential(nn.Linear(7, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, hidden), nn.ReLU(inplace=True))
+        self.point_mlp = nn.Sequential(nn.Linear(CELL_INPUTS, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, hidden), nn.ReLU(inplace=True))
         self.to_full = _conv(hidden + 1, channels // 2)
         self.to_half = nn.Sequential(_conv(channels // 2, 2 * channels, 2), _Residual(2 * channels))
         self.to_quarter = nn.Sequential(_conv(2 * channels, 2 * channels, 2), _Residual(2 * channels))
@@ -163,7 +137,7 @@ class RadarEncoder(nn.Module):
         i = torch.floor((points[:, 0] - self.bev.x_min) / r).long()
         j = torch.floor((points[:, 1] - self.bev.y_min) / r).long()
         inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
-        feats = self.point_mlp(_point_inputs(points[inside], self.bev))
+        feats = self.point_mlp(cell_inputs(points[inside], self.bev))
         cell = (batch[inside] * h + i[inside]) * w + j[inside]
         c = feats.shape[1]
         # B H W x C: the maximum of the features of the points in each cell (zero where empty)
@@ -259,7 +233,7 @@ class FusionModel(nn.Module):
         self.up_full = _conv(2 * c + c // 2, c // 2)
         self.surface_head = nn.Sequential(_conv(c // 2, c // 2), nn.Conv2d(c // 2, 1, 1))
         self.point_head = nn.Sequential(
-            nn.Linear(c // 2 + 2 * c + 7, 64), nn.ReLU(inplace=True), nn.Linear(64, 64), nn.ReLU(inplace=True), nn.Linear(64, N_CLASSES)
+            nn.Linear(c // 2 + 2 * c + CELL_INPUTS, 64), nn.ReLU(inplace=True), nn.Linear(64, 64), nn.ReLU(inplace=True), nn.Linear(64, N_CLASSES)
         )
 
     def forward(self, batch: dict) -> Outputs:
@@ -287,43 +261,11 @@ class FusionModel(nn.Module):
         # row of one grid: B x 1 x M_max x 2 (the unused tail of a row samples nothing used)
         u, v = self.bev.normalised(pts[:, :2])
         qb = batch["batch"][q]
-        counts = torch.bincount(qb, minlength=size)
-        order = torch.argsort(qb, stable=True)
-        rank = torch.empty_like(qb)
-        rank[order] = torch.arange(len(qb), device=qb.device) - (torch.cumsum(counts, 0) - counts)[qb[order]]
-        g = pts.new_zeros(size, 1, max(int(counts.max()), 1), 2)
+        rank, _, slots = padded_layout(qb, size)
+        g = pts.new_zeros(size, 1, max(slots.shape[1], 1), 2)
         g[qb, 0, rank] = torch.stack([u, v], -1)
         # the point head sees the fused map at full and at 1/2 resolution (Eq. 8): M x C each
         fine = F.grid_sample(bev, g, mode="bilinear", align_corners=False)[qb, :, 0, rank]
         coarse = F.grid_sample(mid, g, mode="bilinear", align_corners=False)[qb, :, 0, rank]
-        logits = self.point_head(torch.cat([fine, coarse, _point_inputs(pts, self.bev)], 1))
+        logits = self.point_head(torch.cat([fine, coarse, cell_inputs(pts, self.bev)], 1))
         return Outputs(logits, surface, semantic)
-
-
-def build_model(cfg: TrainConfig) -> nn.Module:
-    """The network a training configuration describes (its ``architecture``, grid and sizes)."""
-    if cfg.architecture == "pointnet2":
-        from .baselines.pointnet2 import PointNet2, PointNet2Config
-
-        return PointNet2(PointNet2Config())
-    if cfg.architecture == "point_transformer":
-        from .baselines.point_transformer import PointTransformer, PointTransformerConfig
-
-        return PointTransformer(PointTransformerConfig())
-    return FusionModel(cfg.data.bev, cfg.model)
-
-
-def count_parameters(model: nn.Module) -> int:
-    return sum(p.numel() for p in model.parameters() if p.requires_grad)
-
-
-def macs_per_frame(model: nn.Module, batch: dict) -> int:
-    """Multiply-accumulates of one forward pass per frame of ``batch`` (PyTorch's FLOP counter / 2)."""
-    from torch.utils.flop_counter import FlopCounterMode
-
-    was = model.training
-    model.eval()
-    with torch.no_grad(), FlopCounterMode(display=False) as counter:
-        model(batch)
-    model.train(was)
-    return counter.get_total_flops() // 2 // batch["size"]

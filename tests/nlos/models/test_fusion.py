@@ -11,7 +11,7 @@ import torch
 from nlos.bev import BevConfig
 from nlos.data import DataConfig, FrameDataset, collate
 from nlos.datasets import open_dataset
-from nlos.model import QKV_ASSIGNMENTS, FusionModel, ModelConfig, count_parameters, macs_per_frame
+from nlos.models import QKV_ASSIGNMENTS, FusionModel, ModelConfig, count_parameters, macs_per_frame
 from nlos.train import TrainConfig, load_run, losses, train
 
 DATA = DataConfig(bev=BevConfig(resolution=1.0), history=2)

@@ -12,7 +12,7 @@ The attention of point i over its neighbours j (Zhao et al., Eq. 3-4)::
 
 with one weight per group of ``share`` channels (the channel sharing of the authors' code), so
 ``gamma`` maps C to C / share. Rows stay packed ``(N, C)``; neighbours are packed row indices
-found one sample at a time (:func:`nlos.baselines.pointnet2.knn`).
+found one sample at a time (:func:`nlos.models.points.knn`).
 """
 
 from __future__ import annotations
@@ -23,13 +23,11 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from sim.labels import N_CLASSES
 from sim.schema import FieldError, Schema, spec
 
-from sim.labels import N_CLASSES
-
-from ..features import POINT_FEATURES
-from ..model import Outputs
-from .pointnet2 import knn, mlp, point_features
+from .outputs import Outputs
+from .points import INPUTS, knn, mlp, point_features
 
 __all__ = ["PointTransformerConfig", "PointTransformer", "neighbour_rows"]
 
@@ -153,7 +151,7 @@ class PointTransformer(nn.Module):
         super().__init__()
         self.cfg = cfg
         c = cfg.channels
-        self.embed = mlp((len(POINT_FEATURES), c, c))
+        self.embed = mlp((INPUTS, c, c))
         self.blocks = nn.ModuleList(PointTransformerBlock(c, cfg.share, cfg.position_hidden) for _ in range(cfg.blocks))
         self.head = nn.Sequential(*mlp((c, cfg.head)), nn.Dropout(cfg.dropout), nn.Linear(cfg.head, N_CLASSES))
 

@@ -6,8 +6,9 @@ from __future__ import annotations
 import pytest
 import torch
 
-from nlos.baselines.point_transformer import PointTransformer, PointTransformerConfig, neighbour_rows
-from nlos.baselines.pointnet2 import PointNet2, PointNet2Config, farthest_point_sample, knn, padded_layout
+from nlos.models.point_transformer import PointTransformer, PointTransformerConfig, neighbour_rows
+from nlos.models.pointnet2 import PointNet2, PointNet2Config, farthest_point_sample
+from nlos.models.points import knn, padded_layout
 from sim.labels import N_CLASSES
 from nlos.train import TrainConfig, losses
 

@@ -1,4 +1,4 @@
-"""PointNet++ point classifier (the Kraus et al. baseline of paper Table 2), and shared point ops.
+"""PointNet++ point classifier (the Kraus et al. baseline of paper Table 2).
 
 ``accumulated points -> set abstraction 1 (farthest-point-sampled centroids, ball query, shared
 MLP, max pool) -> set abstraction 2 -> feature propagation (inverse-distance interpolation of the
@@ -8,10 +8,8 @@ context, the batch's ``query`` rows are classified. Geometry (farthest point sam
 query, nearest centroids) runs on samples laid out padded, ``[B, N_max, ...]`` with a validity
 mask, batched over samples; the MLPs see only real rows. Farthest point sampling is sequential
 by nature: one batched step per centroid, from slot 0 (the sample's first current-frame point),
-so the model is deterministic.
-
-The helpers :func:`point_features`, :func:`knn` and :func:`mlp` are shared with
-:mod:`nlos.baselines.point_transformer`.
+so the model is deterministic. The point ops it shares with the point transformer are in
+:mod:`nlos.models.points`.
 """
 
 from __future__ import annotations
@@ -21,81 +19,13 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from sim.labels import N_CLASSES
 from sim.schema import FieldError, Schema, spec
 
-from sim.labels import N_CLASSES
+from .outputs import Outputs
+from .points import FAR, INPUTS, knn, mlp, padded_layout, point_features
 
-from ..features import POINT_FEATURES
-from ..model import Outputs
-
-__all__ = ["PointNet2Config", "PointNet2", "point_features", "padded_layout", "knn", "farthest_point_sample", "mlp"]
-
-#: Stand-in distance (m) for padded reference points: finite, so no inf or NaN reaches autograd;
-#: real coordinates must stay well within it.
-FAR = 1.0e6
-#: Upper bound on the elements of one query-by-reference distance block in :func:`knn`.
-_KNN_BLOCK = 1 << 22
-
-
-def point_features(points: torch.Tensor) -> torch.Tensor:
-    """Normalised per-point inputs (N, 5) from ``points`` (N, 5) ``[x, y, doppler, rcs, age]``.
-
-    The scales of :func:`nlos.model._point_inputs`: x, y / 20 m, Doppler / 5 m/s,
-    (RCS + 20 dBsm) / 20, age / 0.5 s.
-    """
-    x, y, v, rcs, age = points.unbind(-1)
-    return torch.stack([x / 20, y / 20, v / 5, (rcs + 20) / 20, age / 0.5], -1)
-
-
-def padded_layout(batch: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Where each packed row goes in a ``[B, N_max]`` layout.
-
-    Args:
-        batch: (N,) long, the sample of each packed row.
-        size: B.
-    Returns:
-        pos (N,) the row's slot in its sample; rows (B, N_max) the packed row of each slot (0
-        where padded); mask (B, N_max) bool, True for real slots.
-    """
-    n = len(batch)
-    counts = torch.bincount(batch, minlength=size)
-    n_max = int(counts.max()) if n else 0
-    order = torch.argsort(batch, stable=True)
-    starts = torch.cumsum(counts, 0) - counts
-    pos = torch.empty_like(batch)
-    pos[order] = torch.arange(n, device=batch.device) - starts[batch[order]]
-    rows = torch.zeros(size, n_max, dtype=torch.long, device=batch.device)
-    rows[batch, pos] = torch.arange(n, device=batch.device)
-    mask = torch.arange(n_max, device=batch.device)[None] < counts[:, None]
-    return pos, rows, mask
-
-
-@torch.no_grad()
-def knn(query: torch.Tensor, ref: torch.Tensor, ref_mask: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """The k nearest valid reference points of every query point, per sample, nearest first.
-
-    Args:
-        query: (B, T, 2) m; ref: (B, S, 2) m; ref_mask: (B, S) bool, valid references.
-        k: neighbours wanted; at most S are returned.
-    Returns:
-        dist (B, T, k') Euclidean distances in m (:data:`FAR` where the sample has fewer than
-        k' valid references); idx (B, T, k') long indices into S. ``k' = min(k, S)``.
-    """
-    b, t, _ = query.shape
-    s = ref.shape[1]
-    k = min(k, s)
-    # invalid references moved to (FAR, FAR): at least FAR from any real point, no masking pass
-    ref = torch.where(ref_mask[..., None], ref, torch.full_like(ref, FAR))
-    step = max(1, _KNN_BLOCK // max(1, b * s))
-    dists, idxs = [], []
-    for start in range(0, t, step):  # blocks of query rows bound the (B, T, S) distance memory
-        d = torch.cdist(query[:, start : start + step], ref, compute_mode="donot_use_mm_for_euclid_dist")
-        v, i = d.topk(k, dim=-1, largest=False, sorted=True)  # B x T_block x k
-        dists.append(v.clamp(max=FAR))
-        idxs.append(i)
-    if not dists:
-        return query.new_zeros(b, 0, k), torch.zeros(b, 0, k, dtype=torch.long, device=query.device)
-    return torch.cat(dists, 1), torch.cat(idxs, 1)
+__all__ = ["PointNet2Config", "PointNet2", "farthest_point_sample"]
 
 
 @torch.no_grad()
@@ -139,22 +69,6 @@ def _scatter(values: torch.Tensor, b: torch.Tensor, i: torch.Tensor, shape: tupl
     out = values.new_zeros(*shape, values.shape[1])
     out[b, i] = values
     return out
-
-
-def mlp(widths: tuple[int, ...], final_activation: bool = True) -> nn.Sequential:
-    """Shared per-point MLP ``Linear -> LayerNorm -> ReLU`` over ``widths`` (input first).
-
-    LayerNorm normalises each row on its own, so padded rows cannot leak into real ones and
-    training and evaluation behave alike; the last layer is plain when ``final_activation`` is
-    False.
-    """
-    layers: list[nn.Module] = []
-    for i, (cin, cout) in enumerate(zip(widths[:-1], widths[1:])):
-        last = i == len(widths) - 2
-        layers.append(nn.Linear(cin, cout, bias=last and not final_activation))
-        if not last or final_activation:
-            layers += [nn.LayerNorm(cout), nn.ReLU(inplace=True)]
-    return nn.Sequential(*layers)
 
 
 @dataclass(frozen=True)
@@ -241,7 +155,7 @@ class PointNet2(nn.Module):
     def __init__(self, cfg: PointNet2Config = PointNet2Config()):
         super().__init__()
         self.cfg = cfg
-        c0 = len(POINT_FEATURES)
+        c0 = INPUTS
         self.sa1 = SetAbstraction(c0, cfg.sa1, cfg.ratios[0], cfg.radii[0], cfg.neighbours[0])
         self.sa2 = SetAbstraction(cfg.sa1[-1], cfg.sa2, cfg.ratios[1], cfg.radii[1], cfg.neighbours[1])
         self.fp2 = FeaturePropagation(cfg.sa2[-1], cfg.sa1[-1], cfg.fp2)
