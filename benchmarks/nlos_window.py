@@ -34,7 +34,9 @@ from sim.conflict import CONFLICT_KINDS, TURN_SPEED_RANGE, ConflictConfig  # noq
 from sim.families import BUILTIN_FAMILIES, builtin_family  # noqa: E402
 from sim.generate import GenerationConfig, sample_planned  # noqa: E402
 from sim.radar import RADAR_PRESETS, radar_preset  # noqa: E402
-from sim.scenario import PlannedScenario, SamplerConfig, ScenarioError  # noqa: E402
+from sim.plan import PlannedScenario  # noqa: E402
+from sim.sampler import SamplerConfig  # noqa: E402
+from sim.scenario import ScenarioError  # noqa: E402
 from sim.scene import load_scenes  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 from sim.simulator import SimulationConfig, Simulator  # noqa: E402

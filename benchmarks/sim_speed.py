@@ -37,7 +37,7 @@ from common import RESULTS, ROOT, write_result  # noqa: E402
 from sim.actors import body_mesh  # noqa: E402
 from sim.camera import Appearance, Camera, CameraConfig, Lighting  # noqa: E402
 from sim.raytrace import Occluder  # noqa: E402
-from sim.scenario import demo_scenario  # noqa: E402
+from sim.sampler import demo_scenario  # noqa: E402
 from sim.scene import ObjectSpec, SceneSpec, load_scene  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 from sim.simulator import SimulationConfig, Simulator  # noqa: E402
@@ -238,7 +238,8 @@ def inference_figures(threads: int, frames: int) -> dict:
     from nlos.tracer import trace
     from nlos.train import TrainConfig
     from sim.generate import GenerationConfig, generate
-    from sim.scenario import SamplerConfig, split_plan
+    from sim.plan import split_plan
+    from sim.sampler import SamplerConfig
 
     torch.set_num_threads(threads)
     cfg = TrainConfig()

@@ -227,7 +227,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
     from sim.plot import draw_bev, draw_semantic
 
     if Path(args.file).suffix == ".toml":
-        from sim.scenario import demo_scenario
+        from sim.sampler import demo_scenario
         from sim.scene import load_scene
         from sim.simulator import SimulationConfig, Simulator
 
@@ -284,7 +284,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from sim.generate import RayCluster, generate, load_generation_config
-    from sim.scenario import split_plan
+    from sim.plan import split_plan
     from sim.families import scene_sources
     from sim.scene import BUILTIN_SCENES
 

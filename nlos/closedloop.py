@@ -50,7 +50,8 @@ from sim.env import EnvConfig, RadarEnv
 from sim.geometry import to_local
 from sim.provenance import git_commit, versions
 from sim.route import Route, SpeedProfile, Trajectory
-from sim.scenario import SamplerConfig, ScenarioSpec
+from sim.sampler import SamplerConfig
+from sim.scenario import ScenarioSpec
 from sim.schema import ConfigError, FieldError, Schema, spec, to_dict
 
 from .tables import jsonable, write_table

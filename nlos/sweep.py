@@ -27,7 +27,7 @@ from sim.dataset import MANIFEST, read_manifest
 from sim.generate import GenerationConfig, generate
 from sim.labels import N_CLASSES
 from sim.provenance import git_commit, versions
-from sim.scenario import EgoCycle
+from sim.plan import EgoCycle
 from sim.scene import BUILTIN_MATERIALS
 from sim.stats import window_report
 from sim.schema import ConfigError, spec, to_dict

@@ -55,7 +55,9 @@ from .actors import Ego, OdometryConfig, body_mesh
 from .camera import Appearance, Camera, CameraConfig, Lighting
 from .freespace import FreeSpace, ego_footprint, touches
 from .route import Route
-from .scenario import PlannedScenario, SamplerConfig, ScenarioSpec
+from .plan import PlannedScenario
+from .sampler import SamplerConfig
+from .scenario import ScenarioSpec
 from .schema import FieldError, Schema, load_over, spec
 from .simulator import RadarFrame, SimulationConfig, Simulator
 

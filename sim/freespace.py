@@ -18,8 +18,10 @@ World frame, metres. Importing this module loads shapely; ``import sim`` does no
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
@@ -28,9 +30,13 @@ from shapely.geometry import Polygon
 from .geometry import cross2
 from .layout import RoadArm
 from .raytrace import is_nlos
+from .route import Route
 from .scene import Scene
 
-__all__ = ["FreeSpace", "Lane", "ego_footprint", "touches", "CLEARANCE", "HEAD_HEIGHT"]
+if TYPE_CHECKING:
+    from .actors import EgoSpec
+
+__all__ = ["FreeSpace", "Lane", "Unplaceable", "ego_footprint", "touches", "CLEARANCE", "HEAD_HEIGHT"]
 
 #: Objects reaching below this height (m) are solids to a walking pedestrian.
 HEAD_HEIGHT = 2.0
@@ -45,6 +51,11 @@ ROAD_BEYOND = 500.0
 LANE_SHIFTS = (1.0, 0.5, 0.0, -0.5, -1.0)
 #: Clear lane (m) past the junction and a car length that makes an arm an exit for the ego.
 EXIT_ROOM = 6.0
+
+
+class Unplaceable(Exception):
+    """A placement this free space cannot hold (its message says which constraint failed): the
+    samplers catch it and draw again."""
 
 
 def ego_footprint(pose: np.ndarray, length: float, width: float, front: float) -> np.ndarray:
@@ -205,6 +216,35 @@ class FreeSpace:
         pose = np.column_stack([pos, heading])
         nose = pos + front * np.column_stack([np.cos(heading), np.sin(heading)])
         return bool(self.on_road(ego_footprint(pose, length, width, front)).all() and not self.in_solid(nose).any())
+
+    def turn_route(self, start: np.ndarray, entry: Lane, exit_arm: int, car: EgoSpec, exit_length: float,
+                   radius: float) -> tuple[list[np.ndarray], float, Route]:
+        """The ego's route from ``start`` along the entry lane and out by ``exit_arm``: waypoints,
+        corner radius (m) and route. Raises :class:`Unplaceable` when no exit lane fits. The exit lane and radius are the most lane-like that the car's
+        swept body fits into the junction with: the right-hand lane, then further left (using the
+        whole road, as a driver does in a tight junction), with the corner radius tried larger and
+        smaller."""
+        for exit in self.lanes(exit_arm, False, car.width, end=exit_length):
+            # a far wall or a parked car along the exit lane ends the route a metre before the nose meets it
+            end = self.lane_clear(exit, car.width) - car.radar_mount[0] - 1.0
+            if end < self.mouth(exit_arm) + car.length:
+                continue
+            if end < exit_length:
+                exit = dataclasses.replace(exit, end=exit.start + (exit.end - exit.start) * end / exit_length)
+            corner = self.corner(entry, exit)
+            if corner is None:
+                points = [start, exit.end]
+                route = Route.from_waypoints(np.asarray(points))
+                if self.swept_ok(route, 0.0, route.total_length, car.length, car.width, car.radar_mount[0]):
+                    return points, 0.0, route
+                continue
+            points = [start, corner, exit.end]
+            for r in (radius, 1.5 * radius, 2.0 * radius, 0.75 * radius):
+                route = Route.from_waypoints(np.asarray(points), r)
+                arc = float(np.linalg.norm(corner - start))
+                if self.swept_ok(route, arc - r - 6.0, arc + 3 * r + 8.0, car.length, car.width, car.radar_mount[0]):
+                    return points, r, route
+        raise Unplaceable(f"no turn into arm {exit_arm} fits the car through the junction")
 
     def in_solid(self, points: np.ndarray, radius: float = 0.0) -> np.ndarray:
         """(n,) whether discs of ``radius`` (m) at points (n, 2) touch a solid."""

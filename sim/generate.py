@@ -36,9 +36,11 @@ from .lidar import Lidar, LidarConfig
 from .radar import KIND_NOISE
 from .labels import LABEL_NAMES, SEMANTIC_CLASSES
 from .raytrace import Kind
-from .conflict import sample_conflict
+from .conflict_sampler import sample_conflict
 from .families import FamilySpec, sample_member, scene_hash
-from .scenario import GrowingPlan, PlannedScenario, SamplerConfig, ScenarioError, ScenarioSpec, sample_scenario
+from .plan import GrowingPlan, PlannedScenario
+from .sampler import SamplerConfig, sample_scenario
+from .scenario import ScenarioError, ScenarioSpec
 from .scene import SceneSpec
 from .schema import Schema, load_over, spec, to_dict
 from .simulator import SimulationConfig, Simulator

@@ -10,6 +10,7 @@ import numpy as np
 
 __all__ = [
     "rot2",
+    "left_normal",
     "cross2",
     "rowdot",
     "mirror",
@@ -26,6 +27,11 @@ def rot2(yaw: float | np.ndarray) -> np.ndarray:
     """Rotation matrix (..., 2, 2) for counter-clockwise angle ``yaw`` in radians."""
     c, s = np.cos(yaw), np.sin(yaw)
     return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
+def left_normal(u: np.ndarray) -> np.ndarray:
+    """``u`` (..., 2) turned 90 degrees counter-clockwise (the left of a heading)."""
+    return np.stack([-u[..., 1], u[..., 0]], -1)
 
 
 def cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:

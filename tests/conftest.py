@@ -41,7 +41,8 @@ def tiny_dataset(tmp_path_factory, b1, b2):
 
     from sim.camera import CameraConfig
     from sim.generate import GenerationConfig, generate
-    from sim.scenario import SamplerConfig, split_plan
+    from sim.plan import split_plan
+    from sim.sampler import SamplerConfig
 
     out = tmp_path_factory.mktemp("tiny_dataset")
     cfg = dataclasses.replace(GenerationConfig(), sampler=SamplerConfig(duration=1.0), camera=CameraConfig(width=64, height=32))

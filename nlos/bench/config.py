@@ -72,7 +72,7 @@ class BenchConfig(Schema):
 
     ``scenarios``: how many to generate (None: the paper's 124); ``held_out_layouts``: the layouts
     planned for the held-out scenarios, each once and then in supp. Table 2 proportions within
-    each held-out group (:class:`sim.scenario.Plan`; empty: drawn like the training ones); the learned baselines and the ablations train with their own epochs and frame strides,
+    each held-out group (:class:`sim.plan.Plan`; empty: drawn like the training ones); the learned baselines and the ablations train with their own epochs and frame strides,
     the ablations with ``ablation_model`` (default: the main configuration) as the paper's
     simplified setup; ``gate``: matching distance (m) of the localization; ``min_points``: a
     pedestrian is scored in a frame when the radar returned at least this many points from it

@@ -16,7 +16,8 @@ from sim.dataset import MANIFEST, read_manifest
 from sim.generate import check_dataset, generate
 from sim.provenance import git_commit
 from sim.families import builtin_family
-from sim.scenario import EGO_KINDS, PlannedScenario, split_plan
+from sim.plan import PlannedScenario, split_plan
+from sim.scenario import EGO_KINDS
 from sim.scene import load_scenes
 from sim.stats import realism_report
 

@@ -18,7 +18,7 @@ from nlos.train import TrainConfig
 from sim.camera import CameraConfig
 from sim.conflict import ConflictConfig
 from sim.generate import GenerationConfig
-from sim.scenario import SamplerConfig
+from sim.sampler import SamplerConfig
 
 TABLES = ("table2_points", "table3_reflectors", "table4_system", "table5_localization", "supp_table3_pcd",
           "supp_table4_ablation", "supp_table6_qkv", "supp_table7_fixed_geometry", "table5_ood",

@@ -151,7 +151,7 @@ def test_a_speed_sweep_of_conflict_scenarios_sets_the_conflict_speed():
     from sim.conflict import ConflictConfig
     from sim.families import builtin_family
     from sim.generate import GenerationConfig
-    from sim.scenario import SamplerConfig
+    from sim.sampler import SamplerConfig
 
     base = GenerationConfig(sampler=SamplerConfig(conflict=ConflictConfig(kind="cpfa", ego_speed_kmh=30.0)))
     _, gen = variant("ego_speed", 50.0, builtin_family("cross"), base)

@@ -10,7 +10,7 @@ from nlos.labels import local_tangents, splat_surface
 from nlos.tracer import (SOURCE_DIRECT, SOURCE_MIRRORED, Estimates, TracerConfig, merge, standing_relabel, trace,
                          trace_with_walls)
 from sim.labels import Label
-from sim.scenario import demo_scenario
+from sim.sampler import demo_scenario
 from sim.simulator import SimulationConfig, Simulator
 
 WALLS = np.array([[6.0, -10.0, 6.0, 10.0]])

@@ -8,10 +8,13 @@ import numpy as np
 import pytest
 
 from sim.actors import Ego, EgoSpec, Pedestrian, PedestrianSpec
-from sim.conflict import ConflictConfig, bumper_crossing, contact_time, sample_conflict, walk_time
+from sim.conflict import ConflictConfig, bumper_crossing, contact_time, walk_time
+from sim.conflict_sampler import sample_conflict
 from sim.layout import Arm, Junction
 from sim.route import Route
-from sim.scenario import JitterConfig, SamplerConfig, ScenarioError, ScenarioSpec
+from sim.jitter import JitterConfig
+from sim.sampler import SamplerConfig
+from sim.scenario import ScenarioError, ScenarioSpec
 from sim.scene import SceneSpec
 from sim.schema import ConfigError, FieldError, from_dict
 

@@ -16,7 +16,8 @@ import pytest
 from sim.camera import CameraConfig
 from sim.dataset import V2_FRAME, V2_PEDESTRIAN, VERSION, DatasetError, read_manifest, read_scenario, write_manifest, write_scenario
 from sim.generate import GenerationConfig, simulate_scenario
-from sim.scenario import PlannedScenario, SamplerConfig
+from sim.plan import PlannedScenario
+from sim.sampler import SamplerConfig
 
 TINY = GenerationConfig(sampler=SamplerConfig(duration=0.4), camera=CameraConfig(width=32, height=16))
 

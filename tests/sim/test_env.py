@@ -17,7 +17,8 @@ import sim
 from sim.actors import EgoSpec, PedestrianSpec
 from sim.env import ENV_ID, EnvConfig, RadarEnv, RewardConfig, advance, step_reward
 from sim.route import Route, SpeedProfile
-from sim.scenario import SamplerConfig, ScenarioSpec
+from sim.sampler import SamplerConfig
+from sim.scenario import ScenarioSpec
 from sim.scene import builtin_scene, load_scene
 from sim.simulator import SimulationConfig
 

@@ -16,7 +16,8 @@ from sim.camera import CameraConfig
 from sim.dataset import DatasetError, read_manifest, read_scenario
 from sim.generate import ClusterError, GenerationConfig, GenerationInterrupted, RayCluster, generate
 from sim.lidar import LidarConfig
-from sim.scenario import EgoCycle, PlannedScenario, SamplerConfig, split_plan
+from sim.plan import EgoCycle, PlannedScenario, split_plan
+from sim.sampler import SamplerConfig
 
 TINY = GenerationConfig(sampler=SamplerConfig(duration=0.4), camera=CameraConfig(width=32, height=16))
 NAMES = ["scenario_00000.npz", "scenario_00001.npz", "scenario_00002.npz"]

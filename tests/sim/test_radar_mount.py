@@ -12,7 +12,8 @@ import pytest
 from sim.camera import CameraConfig
 from sim.generate import GenerationConfig, load_generation_config, simulate_scenario
 from sim.radar import RadarConfig
-from sim.scenario import PlannedScenario, SamplerConfig
+from sim.plan import PlannedScenario
+from sim.sampler import SamplerConfig
 from sim.schema import ConfigError
 
 TINY = GenerationConfig(sampler=SamplerConfig(duration=0.3), camera=CameraConfig(width=32, height=16))

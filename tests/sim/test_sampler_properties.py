@@ -13,8 +13,9 @@ from sim.actors import Ego, Pedestrian
 from sim.conflict import CONFLICT_KINDS, ConflictConfig
 from sim.families import BUILTIN_FAMILIES, builtin_family, sample_member
 from sim.layout import Arm, Junction
-from sim.conflict import sample_conflict
-from sim.scenario import SamplerConfig, ScenarioError, sample_scenario
+from sim.conflict_sampler import sample_conflict
+from sim.sampler import SamplerConfig, sample_scenario
+from sim.scenario import ScenarioError
 from sim.scene import SceneSpec, build_scene
 
 STEP = 0.1
@@ -148,7 +149,7 @@ def test_scenarios_on_the_testbeds_are_physically_possible(b1, b2, seed, ego):
 
 
 def test_an_impossible_constraint_names_the_scene_and_the_constraint():
-    from sim.scenario import JitterConfig
+    from sim.jitter import JitterConfig
 
     # a 2.9 m approach road leaves no room for a pedestrian beside the car
     narrow = SceneSpec(name="lane", junction=Junction(arms=(Arm(180, 2.9, 30), Arm(90, 6, 25), Arm(270, 6, 25)), sidewalk_width=0.4))

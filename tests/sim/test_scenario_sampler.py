@@ -11,7 +11,10 @@ from scipy.stats import truncnorm
 
 from sim.scene import BUILTIN_MATERIALS
 
-from sim.scenario import JitterConfig, PlannedScenario, SamplerConfig, ScenarioSpec, draw_roles, sample_scenario, split_plan
+from sim.jitter import JitterConfig
+from sim.plan import PlannedScenario, split_plan
+from sim.sampler import SamplerConfig, draw_roles, sample_scenario
+from sim.scenario import ScenarioSpec
 
 # supp. Table 2 written out again: (layout, LOS approach, LOS leave, NLOS left, NLOS right) -> scenarios
 TABLE2 = {
@@ -132,7 +135,7 @@ def test_a_planned_layout_is_the_sampled_one(b1, b2):
 
 
 def test_table2_as_written_in_the_source_sums_to_120():
-    from sim.scenario import PAPER_CONFIGURATIONS
+    from sim.plan import PAPER_CONFIGURATIONS
 
     assert {r[:5]: r[5] for r in PAPER_CONFIGURATIONS} == TABLE2
     assert sum(TABLE2.values()) == 120
@@ -211,7 +214,7 @@ N_SPEED = 20000
 
 
 def test_cruise_speeds_follow_the_truncated_normal_of_fig1():
-    from sim.scenario import _truncated_normal
+    from sim.sampler import _truncated_normal
 
     cfg = SamplerConfig()
     rng = np.random.default_rng(21)

@@ -13,7 +13,8 @@ from sim.geometry import mirror
 from sim.plot import radar_to_world
 from sim.labels import Label
 from sim.raytrace import is_nlos
-from sim.scenario import ScenarioSpec, demo_scenario
+from sim.sampler import demo_scenario
+from sim.scenario import ScenarioSpec
 from sim.simulator import SimulationConfig, Simulator
 
 

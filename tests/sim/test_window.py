@@ -12,7 +12,9 @@ import pytest
 from sim.actors import EgoSpec, PedestrianSpec
 from sim.conflict import ConflictConfig
 from sim.generate import GenerationConfig, simulate_scenario
-from sim.scenario import PlannedScenario, SamplerConfig, ScenarioSpec
+from sim.plan import PlannedScenario
+from sim.sampler import SamplerConfig
+from sim.scenario import ScenarioSpec
 from sim.simulator import SimulationConfig, Simulator
 from sim.window import lead_summary, leads, nlos_observed, observation_times, reflected_paths
 
@@ -112,7 +114,7 @@ def test_a_target_behind_a_reflector_has_no_path_through_it():
 
 @pytest.mark.slow
 def test_the_precheck_never_rules_out_a_frame_the_simulation_sees(b1, b2):
-    from sim.conflict import sample_conflict
+    from sim.conflict_sampler import sample_conflict
     from sim.families import builtin_family, sample_member
     from sim.radar import radar_preset
     from sim.window import frame_limits, measure_window, sight, window_limit
@@ -140,7 +142,7 @@ def test_the_precheck_never_rules_out_a_frame_the_simulation_sees(b1, b2):
 
 
 def test_frame_limits_name_the_first_test_each_frame_fails(b1):
-    from sim.conflict import sample_conflict
+    from sim.conflict_sampler import sample_conflict
     from sim.window import LIMITS, frame_limits
 
     cfg = SamplerConfig(conflict=ConflictConfig(kind="cpta", ego_speed_kmh=10.0))
@@ -182,7 +184,7 @@ def test_an_impossible_window_names_the_limit_and_the_largest_lead(b2):
 
 
 def test_sight_until_emerged_agrees_up_to_the_emergence(b1):
-    from sim.conflict import sample_conflict
+    from sim.conflict_sampler import sample_conflict
     from sim.window import sight
 
     cfg = SamplerConfig(conflict=ConflictConfig(kind="cpta", ego_speed_kmh=10.0))

@@ -17,7 +17,8 @@ from sim.geometry import to_local
 def lidar_dataset(tmp_path_factory, b1):
     from sim.generate import GenerationConfig, generate
     from sim.lidar import LidarConfig
-    from sim.scenario import SamplerConfig, split_plan
+    from sim.plan import split_plan
+    from sim.sampler import SamplerConfig
 
     out = tmp_path_factory.mktemp("lidar_dataset")
     cfg = dataclasses.replace(GenerationConfig(), sampler=SamplerConfig(duration=0.5), camera_enabled=False, lidar_every=2,

@@ -11,6 +11,7 @@ from nlos.models.pointnet2 import PointNet2, PointNet2Config, farthest_point_sam
 from nlos.models.points import knn, padded_layout
 from sim.labels import N_CLASSES
 from nlos.train import TrainConfig, losses
+from sim.schema import ConfigError
 
 MODELS = {"pointnet2": lambda: PointNet2(PointNet2Config()), "point_transformer": lambda: PointTransformer(PointTransformerConfig())}
 
@@ -183,3 +184,22 @@ def test_neighbour_rows_stay_in_their_sample():
     assert same[valid].all()
     assert valid.sum(1).tolist() == [16] * 30 + [3] * 3 + [16] * 25
     assert torch.equal(nbr[:, 0], torch.arange(58))  # nearest is the point itself
+
+
+def test_each_architecture_is_sized_from_its_own_table(tmp_path):
+    from nlos.models import build_model
+    from nlos.train import load_train_config
+
+    path = tmp_path / "train.toml"
+    path.write_text('architecture = "pointnet2"\n[pointnet2]\nhead = 24\n[point_transformer]\nchannels = 16\nshare = 2\n')
+    cfg = load_train_config(path)
+    model = cfg.build()
+    assert isinstance(model, PointNet2) and model.head[-1].in_features == 24
+    other = TrainConfig(architecture="point_transformer", point_transformer=cfg.point_transformer).build()
+    assert isinstance(other, PointTransformer) and other.cfg.channels == 16
+    # a table of the wrong architecture is refused by name
+    with pytest.raises(TypeError, match="PointNet2Config"):
+        build_model("pointnet2", cfg.point_transformer, cfg.data.bev)
+    path.write_text("[pointnet2]\nhead = 0\n")
+    with pytest.raises(ConfigError, match="pointnet2.head"):
+        load_train_config(path)
