@@ -55,11 +55,12 @@ from sim.scenario import ScenarioSpec
 from sim.schema import ConfigError, FieldError, Schema, spec, to_dict
 
 from .tables import jsonable, write_table
-from .data import FrameDataset, collate
+from .data import FrameDataset
 from .datasets import Sequence
 from .labels import radar_poses, radar_velocity
 from .metrics import LocalizationScore, TrackScore
-from .tracer import SOURCE_DIRECT, Estimates, TracerConfig, trace
+from .localizers import FrameInputs, Proposed, locate
+from .tracer import SOURCE_DIRECT, Estimates, TracerConfig
 from .tracking import Footprint, Tracker, TrackerConfig, time_to_collision
 from .train import TrainConfig, load_run
 
@@ -136,7 +137,8 @@ class OnlineLocalizer:
     of the newest frame (its radar frame)."""
 
     def __init__(self, model: torch.nn.Module, cfg: TrainConfig, tracer: TracerConfig, camera: CameraConfig | None):
-        self.model, self.cfg, self.tracer, self.camera = model.eval(), cfg, tracer, camera
+        self.model, self.cfg, self.camera = model.eval(), cfg, camera
+        self.method = Proposed(cfg.data.bev, tracer)
         self.frames: deque = deque(maxlen=cfg.data.history)
 
     def start(self, radar_mount: tuple[float, ...]) -> None:
@@ -153,21 +155,16 @@ class OnlineLocalizer:
         """Estimates of a new frame at ``t`` (s): its points (n, >= 4) ``[x, y, doppler, rcs,
         ...]`` (radar frame), the odometry ego pose (3,) and, for a camera model, the image (H, W, 3)."""
         sample = self.sample(t, points, ego_pose, image)
-        with torch.no_grad():
-            out = self.model(collate([sample]))
-        points = self.frames[-1][1]
-        pred = out.point_logits.argmax(1).numpy()
-        return trace(points[:, :2].astype(np.float64), pred, torch.sigmoid(out.surface_logits[0]).numpy(), self.cfg.data.bev,
-                     self.tracer, points[:, 2].astype(np.float64), self.radar_speed())
+        newest = self.frames[-1][1].astype(np.float64)
+        return locate(self.model, sample, FrameInputs(newest[:, :2], newest[:, 2], self.radar_velocity()), self.method).estimates
 
-    def radar_speed(self) -> float | None:
-        """The radar's speed (m/s) over the last two frames' odometry poses; None on a stream's
-        first frame."""
+    def radar_velocity(self) -> np.ndarray | None:
+        """The radar's velocity (2,) in its newest frame (m/s) over the last two frames' odometry
+        poses; None on a stream's first frame."""
         if len(self.frames) < 2:
             return None
         (t0, _, p0, _), (t1, _, p1, _) = self.frames[-2], self.frames[-1]
-        poses = radar_poses(np.stack([p0, p1]), self.mount)
-        return float(np.hypot(*radar_velocity(poses, 1, np.array([t0, t1]))))
+        return radar_velocity(radar_poses(np.stack([p0, p1]), self.mount), 1, np.array([t0, t1]))
 
     def sample(self, t: float, points: np.ndarray, ego_pose: np.ndarray, image: np.ndarray | None) -> dict:
         """Add a new frame (as :meth:`__call__`) and return its sample (:meth:`FrameDataset.__getitem__`)."""

@@ -3,7 +3,6 @@ fixed-geometry variant (true walls) and the geometric baselines (Scheiner et al.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterator
 
@@ -14,13 +13,12 @@ from sim.geometry import to_local
 from sim.labels import N_CLASSES
 from sim.scenario import EGO_KINDS
 
-from ..baselines.park import park
-from ..baselines.scheiner import scheiner
-from ..data import FrameDataset, camera_rays, collate
+from ..data import FrameDataset, camera_rays
 from ..datasets import Sequence
 from ..labels import radar_poses, radar_velocity
+from ..localizers import CameraView, FixedGeometry, FrameInputs, Park, Proposed, Scheiner, can_run, locate
 from ..metrics import EarlyDetection, LocalizationScore, confusion, ratio_interval, reflector_errors
-from ..tracer import SOURCE_MIRRORED, Estimates, trace, trace_with_walls
+from ..tracer import SOURCE_MIRRORED, Estimates
 from ..train import TrainConfig
 from .config import BenchConfig
 
@@ -114,66 +112,49 @@ def _walls_in_radar(seq: Sequence, pose: np.ndarray) -> tuple[np.ndarray, np.nda
 class LocalizedFrame:
     """One held-out frame localized by the proposed method, with its ground truth.
 
-    ``xy``: (n, 2) the frame's radar points (radar frame, m), ``doppler``: (n,) theirs (m/s);
-    ``pred``: (n,) their predicted classes; ``radar_velocity``: (2,) the odometry's, in this frame's radar
-    frame (m/s; None without odometry);
-    ``surface``: (H, W) the predicted map; ``truth``: (P, 2) pedestrians in the radar frame of the
-    true pose (m); ``nlos``, ``observed`` (the radar returned ``min_points`` from it), ``direct``
-    (as many 1st-bounce points): (P,); ``learn_s``, ``trace_s``: the two stages' times (s).
+    ``inputs``: what every localizer reads of the frame (:class:`nlos.localizers.FrameInputs`,
+    radar frame, the model's classes and surface map filled in); ``estimates``: the method's;
+    ``truth``: (P, 2) pedestrians in the radar frame of the true pose (m); ``nlos``, ``observed``
+    (the radar returned ``min_points`` from it), ``direct`` (as many 1st-bounce points): (P,);
+    ``learn_s``, ``trace_s``: the two stages' times (s).
     """
 
     seq: int
     k: int
-    xy: np.ndarray
-    doppler: np.ndarray
-    pred: np.ndarray
-    surface: np.ndarray
+    inputs: FrameInputs
     estimates: Estimates
     truth: np.ndarray
     nlos: np.ndarray
     observed: np.ndarray
     direct: np.ndarray
-    radar_velocity: np.ndarray | None
     learn_s: float
     trace_s: float
-
-    @property
-    def radar_speed(self) -> float | None:
-        """The odometry's radar speed (m/s; None without odometry)."""
-        return _speed(self.radar_velocity)
-
-
-def _speed(velocity: np.ndarray | None) -> float | None:
-    return None if velocity is None else float(np.hypot(*velocity))
 
 
 def localized_frames(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence], bench: BenchConfig,
                      progress: Callable) -> Iterator[LocalizedFrame]:
     """The model and the physics-guided tracer on every frame of ``sequences``, in sequence and
-    time order (simulated: true poses known)."""
+    time order (simulated: true poses and walls known)."""
     dataset = FrameDataset(sequences, cfg.data, use_camera=cfg.uses_camera)
     model.eval()
+    method = Proposed(cfg.data.bev, bench.tracer)
     odometry: dict[int, np.ndarray | None] = {}
+    rays: dict[int, np.ndarray | None] = {}
     for i in progress(range(len(dataset)), total=len(dataset), desc="localization"):
         si, k = dataset.index[i]
         seq = sequences[si]
         if si not in odometry:
             odometry[si] = radar_poses(seq.odometry, seq.radar_mount) if seq.odometry is not None else None
-        # the radar's velocity as the odometry reads it (the tracer's standing-radar rule, the baselines)
-        v = radar_velocity(odometry[si], k, seq.time) if odometry[si] is not None else None
-        batch = collate([dataset[i]])
-        t0 = time.perf_counter()
-        with torch.no_grad():
-            out = model(batch)
-        learn_s = time.perf_counter() - t0
+            rays[si] = camera_rays(seq, 4) if seq.images is not None else None
         sl = seq.frame(k)
-        xy, doppler = seq.points[sl, :2].astype(np.float64), seq.points[sl, 2].astype(np.float64)
-        pred = out.point_logits.argmax(1).numpy()
-        surface = torch.sigmoid(out.surface_logits[0]).numpy()
-        t0 = time.perf_counter()
-        est = trace(xy, pred, surface, cfg.data.bev, bench.tracer, doppler, _speed(v))
-        trace_s = time.perf_counter() - t0
         pose = seq.radar_pose[k]
+        walls, normals = _walls_in_radar(seq, pose)
+        camera = None if rays[si] is None else CameraView(seq.semantic[k], rays[si], seq.cam_to_radar[:3, 3], -seq.radar_height)
+        # the radar's velocity as the odometry reads it (the tracer's standing-radar rule, the baselines)
+        frame = FrameInputs(seq.points[sl, :2].astype(np.float64), seq.points[sl, 2].astype(np.float64),
+                            radar_velocity(odometry[si], k, seq.time) if odometry[si] is not None else None,
+                            walls=walls, normals=normals, camera=camera)
+        done = locate(model, dataset[i], frame, method)
         truth = to_local(seq.ped_position[k].astype(np.float64), pose[:2], pose[3])
         inst = seq.radar_instance[sl]
         lab = seq.labels[sl]
@@ -182,7 +163,8 @@ def localized_frames(model: torch.nn.Module, cfg: TrainConfig, sequences: list[S
         # directly observed: as many 1st-bounce points as any localizer needs for a cluster (a
         # single limb return past a wall end is not yet an observation a LOS detector could use)
         direct = _supported(inst, lab == 1, len(truth), bench.min_points)
-        yield LocalizedFrame(si, k, xy, doppler, pred, surface, est, truth, seq.ped_nlos[k], observed, direct, v, learn_s, trace_s)
+        yield LocalizedFrame(si, k, done.frame, done.estimates, truth, seq.ped_nlos[k], observed, direct, done.learn_s,
+                             done.trace_s)
 
 
 def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence], bench: BenchConfig,
@@ -199,27 +181,15 @@ def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence]
     kept: list[FigureFrame] = []
     fallback: list[FigureFrame] = []
     confusions = {s.name: (s.ego, np.zeros((N_CLASSES, N_CLASSES), dtype=np.int64)) for s in sequences}
-    rays_cache = {}
+    others = {"fixed_geometry": FixedGeometry(bench.tracer), "scheiner": Scheiner(bench.scheiner), "park": Park(bench.park)}
     for lf in localized_frames(model, cfg, sequences, bench, progress):
-        si, k, xy, doppler, pred, est, truth, nlos = lf.seq, lf.k, lf.xy, lf.doppler, lf.pred, lf.estimates, lf.truth, lf.nlos
+        si, k, frame, est, truth, nlos = lf.seq, lf.k, lf.inputs, lf.estimates, lf.truth, lf.nlos
         seq = sequences[si]
         learn_s.append(lf.learn_s)
         trace_s.append(lf.trace_s)
-        pose = seq.radar_pose[k]
-        walls, normals = _walls_in_radar(seq, pose)
-        v = lf.radar_velocity
-        if si not in rays_cache:
-            rays_cache[si] = camera_rays(seq, 4) if seq.images is not None else None
-        results = {
-            "proposed": est,
-            "fixed_geometry": trace_with_walls(xy, pred, walls, normals, bench.tracer, doppler, lf.radar_speed),
-            "scheiner": scheiner(xy, doppler, v, walls, normals, bench.scheiner),
-        }
-        if rays_cache[si] is not None:
-            results["park"] = park(xy, doppler, v, seq.semantic[k], rays_cache[si], seq.cam_to_radar[:3, 3],
-                                   -seq.radar_height, bench.park)
+        results = {"proposed": est, **{name: loc(frame) for name, loc in others.items() if can_run(loc, frame)}}
         observed, direct = lf.observed, lf.direct
-        confusions[seq.name][1][...] += confusion(pred, seq.labels[seq.frame(k)], N_CLASSES)
+        confusions[seq.name][1][...] += confusion(frame.classes, seq.labels[seq.frame(k)], N_CLASSES)
         ids = [(seq.name, p) if cluster == "pedestrian" else seq.name for p in range(len(truth))]
         located = set()
         for name, e in results.items():
@@ -229,7 +199,7 @@ def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence]
         for p in range(len(truth)):
             early.add((seq.name, p), float(seq.time[k]), bool(observed[p]), bool(nlos[p]), bool(direct[p]), p in located)
         mir = est.source == SOURCE_MIRRORED
-        rpe, rae = reflector_errors(est.reflector_point[mir], est.reflector_normal[mir], est.cluster[mir], walls)
+        rpe, rae = reflector_errors(est.reflector_point[mir], est.reflector_normal[mir], est.cluster[mir], frame.walls)
         if seq.layout in LAYOUTS:
             r = reflect[seq.ego][seq.layout]
             ok = np.isfinite(rpe) & np.isfinite(rae)
@@ -240,7 +210,7 @@ def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence]
         interesting = np.any(mir) and np.any(nlos & observed)
         spare = len(est) and sum(sequences[f.seq].ego == seq.ego for f in fallback) < bench.figure_frames
         if interesting or spare:
-            (kept if interesting else fallback).append(FigureFrame(si, k, xy, pred, lf.surface, est, truth, nlos))
+            (kept if interesting else fallback).append(FigureFrame(si, k, frame.xy, frame.classes, frame.surface, est, truth, nlos))
     return Localization(
         scores={m: {e: s.result() for e, s in per.items()} for m, per in scores.items()},
         reflectors={e: {lay: r.result() for lay, r in d.items()} for e, d in reflect.items()},

@@ -54,14 +54,15 @@ def test_the_online_localizer_builds_the_samples_of_the_offline_pipeline(tiny_da
     mount = seq.radar_mount
     online.start((mount[0], mount[1], seq.radar_height, math.degrees(mount[2])))
     pose = np.zeros(3)  # one buffer, moved in place frame by frame, as the closed loop's odometer does
-    assert online.radar_speed() is None
+    assert online.radar_velocity() is None
     for k in range(6):
         pose[...] = seq.odometry[k]
         live = online.sample(float(seq.time[k]), seq.points[seq.frame(k)], pose, seq.images[k])
         ref = offline[k]
         if k:
             v = radar_velocity(radar_poses(seq.odometry, seq.radar_mount), k, seq.time)
-            assert online.radar_speed() == pytest.approx(float(np.hypot(*v)), rel=1e-9) and online.radar_speed() > 0.5
+            np.testing.assert_allclose(online.radar_velocity(), v, rtol=1e-9)
+            assert np.hypot(*v) > 0.5
         assert live["n_query"] == ref["n_query"]
         assert torch.equal(live["points"], ref["points"])  # the K frames, compensated by the same odometry
         assert torch.equal(live["image"], ref["image"])
