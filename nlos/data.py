@@ -18,7 +18,7 @@ from torch.utils.data import Dataset
 from sim.camera import CameraConfig, unproject
 from sim.dataset import DatasetError
 from sim.labels import Label
-from sim.schema import Schema
+from sim.schema import FieldError, Schema, spec
 
 from .bev import BevConfig
 from .datasets import Sequence
@@ -36,19 +36,26 @@ class DataConfig(Schema):
     ``surface_future``: K_h and K_f of the pseudo ground truth; ``sigma_parallel`` >
     ``sigma_perp`` (m) its Gaussian along / across the surface; ``tangent_radius`` (m) the
     neighbourhood of the tangent estimate; ``image_scale``: the camera image is resized by this
-    factor; ``camera_stride``: pixels per camera feature cell (the model's, for the lift rays).
+    factor; ``camera_stride``: pixels per camera feature cell of the lift rays (a camera model
+    checks it equals :data:`nlos.models.CAMERA_STRIDE`); ``frame_period`` (s): the age step
+    between accumulated frames.
     """
 
     bev: BevConfig = BevConfig()
-    history: int = 4
-    surface_past: int = 5
-    surface_future: int = 5
-    sigma_parallel: float = 0.6
-    sigma_perp: float = 0.15
-    tangent_radius: float = 0.8
-    image_scale: float = 1.0
-    camera_stride: int = 8
-    frame_period: float = 0.1
+    history: int = spec(4, min=1, max=64)
+    surface_past: int = spec(5, min=0, max=100)
+    surface_future: int = spec(5, min=0, max=100)
+    sigma_parallel: float = spec(0.6, gt=0.0, max=10.0)
+    sigma_perp: float = spec(0.15, gt=0.0, max=10.0)
+    tangent_radius: float = spec(0.8, gt=0.0, max=10.0)
+    image_scale: float = spec(1.0, gt=0.0, max=4.0)
+    camera_stride: int = spec(8, min=1, max=64)
+    frame_period: float = spec(0.1, gt=0.0, max=10.0)
+
+    def _check(self) -> None:
+        if self.sigma_parallel < self.sigma_perp:
+            raise FieldError("sigma_parallel", f"expected at least sigma_perp ({self.sigma_perp}): the splat is long "
+                             f"along the surface, got {self.sigma_parallel}")
 
 
 def _resize_nearest(img: np.ndarray, scale: float) -> np.ndarray:

@@ -26,7 +26,7 @@ from torch.utils.data import DataLoader
 
 from sim.dataset import DatasetError
 from sim.labels import N_CLASSES
-from sim.schema import ConfigError, Schema, from_dict, load_over, spec, to_dict
+from sim.schema import ConfigError, FieldError, Schema, from_dict, load_over, spec, to_dict
 
 from .bev import BevConfig
 from .checkpoint import CHECKPOINT, LAST, RunError, claim_run, load_checkpoint, save_checkpoint
@@ -34,7 +34,7 @@ from .data import DataConfig, FrameDataset, collate
 from .datasets import Sequence, open_dataset
 from .finetune import InitConfig, freeze, initialise, param_groups, read_source, train_mode
 from .metrics import confusion, point_metrics, surface_metrics
-from .models import (ARCHITECTURES, ModelConfig, PointNet2Config, PointTransformerConfig, build_model, count_parameters,
+from .models import (ARCHITECTURES, CAMERA_STRIDE, ModelConfig, PointNet2Config, PointTransformerConfig, build_model, count_parameters,
                      macs_per_frame)
 
 __all__ = ["TrainConfig", "QUICK", "load_train_config", "train", "load_run", "predict", "evaluate_model", "ablation_configs",
@@ -90,6 +90,11 @@ class TrainConfig(Schema):
     def uses_camera(self) -> bool:
         """Whether the network reads camera images (the fusion model with its camera branch)."""
         return self.architecture == "fusion" and self.model.use_camera
+
+    def _check(self) -> None:
+        if self.uses_camera and self.data.camera_stride != CAMERA_STRIDE:
+            raise FieldError("data.camera_stride", f"expected {CAMERA_STRIDE} (the camera encoder's pixels per feature cell), "
+                             f"got {self.data.camera_stride}")
 
 
 #: The ``--quick`` configuration: a coarser grid and a small model that train in minutes on 2 cores.

@@ -10,10 +10,10 @@ Every model's ``forward(batch)`` takes a batch of :func:`nlos.data.collate` and 
 from __future__ import annotations
 
 from .build import ARCHITECTURES, CONFIGS, build_model, count_parameters, macs_per_frame
-from .fusion import QKV_ASSIGNMENTS, FusionModel, ModelConfig
+from .fusion import CAMERA_STRIDE, QKV_ASSIGNMENTS, FusionModel, ModelConfig
 from .outputs import Outputs
 from .point_transformer import PointTransformer, PointTransformerConfig
 from .pointnet2 import PointNet2, PointNet2Config
 
-__all__ = ["ARCHITECTURES", "CONFIGS", "build_model", "count_parameters", "macs_per_frame", "Outputs", "FusionModel",
+__all__ = ["ARCHITECTURES", "CAMERA_STRIDE", "CONFIGS", "build_model", "count_parameters", "macs_per_frame", "Outputs", "FusionModel",
            "ModelConfig", "QKV_ASSIGNMENTS", "PointNet2", "PointNet2Config", "PointTransformer", "PointTransformerConfig"]

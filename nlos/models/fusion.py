@@ -22,7 +22,11 @@ from ..bev import BevConfig
 from .outputs import Outputs
 from .points import CELL_INPUTS, cell_inputs, padded_layout
 
-__all__ = ["ModelConfig", "FusionModel", "QKV_ASSIGNMENTS"]
+__all__ = ["ModelConfig", "FusionModel", "QKV_ASSIGNMENTS", "CAMERA_STRIDE"]
+
+#: Image pixels per camera feature cell: the camera backbone's three stride-2 convolutions. The
+#: lift rays of a sample must be cast through cells of this size (``DataConfig.camera_stride``).
+CAMERA_STRIDE = 8
 
 #: supp. Table 6: (query, key, value) modality assignments.
 QKV_ASSIGNMENTS = (
@@ -153,10 +157,8 @@ class RadarEncoder(nn.Module):
 class CameraEncoder(nn.Module):
     """Lift-splat-shoot: image -> per-cell depth distribution x context -> BEV at 1/2 and 1/4.
 
-    Also returns the auxiliary semantic logits at 1/8 image resolution.
+    Also returns the auxiliary semantic logits at 1/:data:`CAMERA_STRIDE` image resolution.
     """
-
-    stride = 8
 
     def __init__(self, bev: BevConfig, cfg: ModelConfig):
         super().__init__()

@@ -9,6 +9,7 @@ import torch
 from nlos.bev import BevConfig
 from nlos.data import DataConfig, FrameDataset, collate
 from nlos.datasets import open_dataset
+from sim.schema import ConfigError
 
 CFG = DataConfig(bev=BevConfig(resolution=1.0), history=3)
 
@@ -57,3 +58,26 @@ def test_camera_rays_point_forward_from_the_camera(sequences):
     assert centre[0] > 0.95 and centre[2] < 0
     # left columns look left (+y in the radar frame)
     assert rays[2, 0, 1] > 0 > rays[2, -1, 1]
+
+
+@pytest.mark.parametrize("field, value", [("history", 0), ("history", -1), ("surface_past", -1), ("sigma_perp", 0.0),
+                                          ("image_scale", 0.0), ("camera_stride", 0), ("frame_period", -0.1)])
+def test_a_data_configuration_out_of_range_names_its_field(field, value):
+    with pytest.raises(ConfigError, match=f"DataConfig: field '{field}'"):
+        DataConfig(**{field: value})
+
+
+def test_the_surface_splat_is_longer_along_the_surface_than_across():
+    assert DataConfig(sigma_parallel=0.2, sigma_perp=0.2).sigma_parallel == 0.2
+    with pytest.raises(ConfigError, match="sigma_parallel"):
+        DataConfig(sigma_parallel=0.1, sigma_perp=0.2)
+
+
+def test_a_camera_model_casts_its_rays_through_the_encoders_cells():
+    from nlos.models import CAMERA_STRIDE
+    from nlos.train import TrainConfig
+
+    with pytest.raises(ConfigError, match=f"data.camera_stride': expected {CAMERA_STRIDE}"):
+        TrainConfig(data=DataConfig(camera_stride=CAMERA_STRIDE // 2))
+    # a model without the camera branch reads no rays: any stride is its own business
+    assert TrainConfig(data=DataConfig(camera_stride=4), architecture="pointnet2").data.camera_stride == 4
