@@ -48,6 +48,7 @@ from sim.camera import CameraConfig, extrinsics, pose_matrix
 from sim.driver import speed_limit
 from sim.env import EnvConfig, RadarEnv
 from sim.geometry import to_local
+from sim.labels import is_pedestrian
 from sim.provenance import git_commit, versions
 from sim.route import Route, SpeedProfile, Trajectory
 from sim.sampler import SamplerConfig
@@ -58,7 +59,7 @@ from .tables import jsonable, write_table
 from .data import FrameDataset
 from .datasets import Sequence
 from .labels import radar_poses, radar_velocity
-from .metrics import LocalizationScore, TrackScore
+from .metrics import LocalizationScore, TrackScore, supported
 from .localizers import FrameInputs, Proposed, locate
 from .tracer import SOURCE_DIRECT, Estimates, TracerConfig
 from .tracking import Footprint, Tracker, TrackerConfig, time_to_collision
@@ -229,13 +230,6 @@ def _planned(route: Route, s: float, v: float) -> Trajectory:
     return Trajectory(route.tail(s), SpeedProfile.constant(max(v, 0.0)))
 
 
-def _observed(info: dict, pedestrians: int, min_points: int) -> np.ndarray:
-    """(P,) whether the radar returned at least ``min_points`` pedestrian-bounce points from each."""
-    lab, inst = info["radar_label"], info["radar_instance"]
-    hits = inst[(lab >= 1) & (lab <= 3) & (inst >= 0)]
-    return np.bincount(hits, minlength=pedestrians)[:pedestrians] >= min_points
-
-
 def run_episode(env: RadarEnv, seed: int, policy: str, cfg: ClosedLoopConfig, localizer: OnlineLocalizer | None = None,
                 scores: TrackingScores | None = None, scenario: ScenarioSpec | None = None) -> EpisodeResult:
     """Drive one episode (``env.reset(seed=seed)``, of ``scenario`` if given) with ``policy``;
@@ -281,7 +275,7 @@ def run_episode(env: RadarEnv, seed: int, policy: str, cfg: ClosedLoopConfig, lo
             if scores is not None:
                 rp = info["radar_pose"]
                 local_truth = to_local(truth, rp[:2], rp[3])
-                observed = _observed(info, len(truth), cfg.min_points)
+                observed = supported(info["radar_instance"], is_pedestrian(info["radar_label"]), len(truth), cfg.min_points)
                 nlos = info["pedestrians"]["nlos"][present]
                 ids = [(seed, p) for p in range(len(truth))]
                 local_tracks = to_local(seen, pose[:2], pose[2])

@@ -5,13 +5,19 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["confusion", "point_metrics", "surface_metrics", "match", "gated_assignment", "ratio_interval", "macro_f1_interval",
+__all__ = ["supported", "confusion", "point_metrics", "surface_metrics", "match", "gated_assignment", "ratio_interval", "macro_f1_interval",
            "LocalizationScore", "reflector_errors", "EarlyDetection", "TrackScore", "recall_lift"]
 
 #: Bootstrap resamples of the confidence intervals, and their seed (intervals are reproducible).
 BOOTSTRAP_RESAMPLES = 2000
 BOOTSTRAP_SEED = 0
 
+
+
+def supported(instance: np.ndarray, mask: np.ndarray, n: int, min_points: int) -> np.ndarray:
+    """(n,) whether each of ``n`` instances (pedestrians) owns at least ``min_points`` of the
+    points selected by ``mask``; ``instance`` (m,) each point's owner, -1 for none."""
+    return np.bincount(instance[mask & (instance >= 0)], minlength=n)[:n] >= min_points
 
 def confusion(pred: np.ndarray, true: np.ndarray, n_classes: int) -> np.ndarray:
     """(n, n) counts, rows true class, columns predicted; labels < 0 are ignored."""

@@ -8,7 +8,10 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-__all__ = ["Label", "LABEL_NAMES", "N_CLASSES", "Semantic", "SEMANTIC_CLASSES", "N_SEMANTIC"]
+import numpy as np
+
+__all__ = ["Label", "LABEL_NAMES", "N_CLASSES", "PEDESTRIAN_LABELS", "is_pedestrian", "Semantic", "SEMANTIC_CLASSES",
+           "N_SEMANTIC"]
 
 
 class Label(IntEnum):
@@ -25,6 +28,14 @@ class Label(IntEnum):
 #: Point class names indexed by id.
 LABEL_NAMES = ("none", "1st bounce", "2nd bounce", "3rd bounce", "1st bounce surface", "3rd bounce surface")
 N_CLASSES = len(Label)
+#: The classes of returns from a pedestrian, any bounce order.
+PEDESTRIAN_LABELS = (Label.FIRST, Label.SECOND, Label.THIRD)
+
+
+def is_pedestrian(labels: np.ndarray) -> np.ndarray:
+    """Whether each radar point class of ``labels`` (any shape) is a pedestrian return."""
+    labels = np.asarray(labels)
+    return (labels >= Label.FIRST) & (labels <= Label.THIRD)
 
 
 class Semantic(IntEnum):

@@ -25,6 +25,7 @@ import numpy as np
 
 from .conflict import CONFLICT_KINDS
 from .geometry import crosses_any, to_world
+from .labels import Label
 
 __all__ = ["PAPER", "BIN", "Recording", "surface_metrics", "realism_report", "HIDDEN_ROLES", "window_report"]
 
@@ -146,7 +147,7 @@ def realism_report(recordings: Iterable[Recording]) -> dict:
         surf = []
         for k in range(n):
             sl = slice(r.offsets[k], r.offsets[k + 1])
-            xy = r.xy[sl][r.labels[sl] == 4].astype(float)
+            xy = r.xy[sl][r.labels[sl] == Label.FIRST_SURFACE].astype(float)
             surf.append(to_world(xy, r.radar_pose[k, :2], r.radar_pose[k, 2]))
         cv, cc = surface_metrics(r.reflectors, r.reflector_normal, r.radar_pose, surf, r.max_range, r.fov_deg)
         cov[r.ego] += cv

@@ -10,14 +10,14 @@ import numpy as np
 import torch
 
 from sim.geometry import to_local
-from sim.labels import N_CLASSES
+from sim.labels import N_CLASSES, Label, is_pedestrian
 from sim.scenario import EGO_KINDS
 
 from ..data import FrameDataset, camera_rays
 from ..datasets import Sequence
 from ..labels import radar_poses, radar_velocity
 from ..localizers import CameraView, FixedGeometry, FrameInputs, Park, Proposed, Scheiner, can_run, locate
-from ..metrics import EarlyDetection, LocalizationScore, confusion, ratio_interval, reflector_errors
+from ..metrics import EarlyDetection, LocalizationScore, confusion, ratio_interval, reflector_errors, supported
 from ..tracer import SOURCE_MIRRORED, Estimates
 from ..train import TrainConfig
 from .config import BenchConfig
@@ -79,15 +79,10 @@ class Localization:
     confusions: dict
 
 
-def _supported(instance: np.ndarray, mask: np.ndarray, n: int, min_points: int) -> np.ndarray:
-    """(n,) whether each pedestrian has at least ``min_points`` of the masked points."""
-    return np.bincount(instance[mask & (instance >= 0)], minlength=n)[:n] >= min_points
-
-
 def _observed(instance: np.ndarray, label: np.ndarray, n: int, min_points: int) -> np.ndarray:
     """(n,) whether the radar returned at least ``min_points`` pedestrian points (any bounce) from
     each pedestrian: the pedestrian-frames a localization scores."""
-    return _supported(instance, (label >= 1) & (label <= 3), n, min_points)
+    return supported(instance, is_pedestrian(label), n, min_points)
 
 
 def scored_nlos_frames(sequences: list[Sequence], min_points: int) -> int:
@@ -162,7 +157,7 @@ def localized_frames(model: torch.nn.Module, cfg: TrainConfig, sequences: list[S
         observed = _observed(inst, lab, len(truth), bench.min_points)
         # directly observed: as many 1st-bounce points as any localizer needs for a cluster (a
         # single limb return past a wall end is not yet an observation a LOS detector could use)
-        direct = _supported(inst, lab == 1, len(truth), bench.min_points)
+        direct = supported(inst, lab == Label.FIRST, len(truth), bench.min_points)
         yield LocalizedFrame(si, k, done.frame, done.estimates, truth, seq.ped_nlos[k], observed, direct, done.learn_s,
                              done.trace_s)
 

@@ -146,3 +146,13 @@ def test_localization_score_counts_pedestrians_and_resamples_them_whole():
     # only "a" was ever hit: one cluster, no error interval
     assert all(np.isnan(r["ci95"]["nlos_error_m"]))
     assert r["ci95"]["false_positives_per_frame"] == (0.0, 0.0)
+
+
+def test_an_instance_is_supported_by_its_own_selected_points_only():
+    from nlos.metrics import supported
+
+    instance = np.array([0, 0, 0, 1, 1, -1, -1, -1, 2])
+    mask = np.array([1, 1, 0, 1, 1, 1, 1, 1, 1], dtype=bool)
+    # 0 owns two selected points (a third is masked), 1 two, 2 one; unowned points (-1) count for no one
+    assert supported(instance, mask, 4, 2).tolist() == [True, True, False, False]
+    assert supported(instance, mask, 3, 1).tolist() == [True, True, True]
