@@ -1,6 +1,6 @@
 """Class ids shared by the simulator, the dataset format, the method and its reports.
 
-Radar point classes (DESIGN.md, paper supp. 1.3) and camera/lidar semantic classes. The integer
+Radar point classes (docs/dataset.md, "Class ids"; paper supp. 1.3) and camera/lidar semantic classes. The integer
 ids are fixed: datasets store them.
 """
 
