@@ -288,7 +288,7 @@ def inference_figures(threads: int, frames: int) -> dict:
         "inference_ms_per_frame": {"model": model_ms, "tracer": tracer_ms, "total": model_ms + tracer_ms},
         "model_profile_percent": model_parts,
         "inference": {"threads": threads, "frames": len(batches), "parameters": count_parameters(model),
-                      "points_per_sample": float(np.mean([len(b["points"]) for b in batches]))},
+                      "points_per_sample": float(np.mean([len(b.points) for b in batches]))},
     }
 
 

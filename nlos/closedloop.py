@@ -56,8 +56,7 @@ from sim.scenario import ScenarioSpec
 from sim.schema import ConfigError, FieldError, Schema, spec, to_dict
 
 from .tables import jsonable, write_table
-from .data import FrameDataset
-from .datasets import Sequence
+from .data import Sample, accumulate, camera_rays, make_sample
 from .labels import radar_poses, radar_velocity
 from .metrics import LocalizationScore, TrackScore, supported
 from .localizers import FrameInputs, Proposed, locate
@@ -134,8 +133,8 @@ class Odometer:
 class OnlineLocalizer:
     """The method on a live stream: the last K frames (radar points, odometry pose, camera image)
     become one sample exactly as :class:`nlos.data.FrameDataset` builds it from a recording, then
-    the model and the physics-guided tracer (:func:`nlos.tracer.trace`) localize the pedestrians
-    of the newest frame (its radar frame)."""
+    :func:`nlos.localizers.locate` (the model, then the physics-guided tracer) localizes the
+    pedestrians of the newest frame (its radar frame)."""
 
     def __init__(self, model: torch.nn.Module, cfg: TrainConfig, tracer: TracerConfig, camera: CameraConfig | None):
         self.model, self.cfg, self.camera = model.eval(), cfg, camera
@@ -150,6 +149,7 @@ class OnlineLocalizer:
         if self.camera is not None:
             # the camera's pose in the radar frame, from the rigid mounts of both
             self.cam_to_radar = np.linalg.inv(pose_matrix(self.mount, self.height)) @ extrinsics(self.camera, np.zeros(3))
+            self.rays = camera_rays(self.camera, self.cam_to_radar, self.cfg.data.camera_stride, self.cfg.data.image_scale)
         self.frames.clear()
 
     def __call__(self, t: float, points: np.ndarray, ego_pose: np.ndarray, image: np.ndarray | None) -> Estimates:
@@ -167,22 +167,20 @@ class OnlineLocalizer:
         (t0, _, p0, _), (t1, _, p1, _) = self.frames[-2], self.frames[-1]
         return radar_velocity(radar_poses(np.stack([p0, p1]), self.mount), 1, np.array([t0, t1]))
 
-    def sample(self, t: float, points: np.ndarray, ego_pose: np.ndarray, image: np.ndarray | None) -> dict:
-        """Add a new frame (as :meth:`__call__`) and return its sample (:meth:`FrameDataset.__getitem__`)."""
+    def sample(self, t: float, points: np.ndarray, ego_pose: np.ndarray, image: np.ndarray | None) -> Sample:
+        """Add a new frame (as :meth:`__call__`) and return its sample: the last K frames moved
+        into the newest radar frame by their odometry poses, as :class:`nlos.data.FrameDataset`
+        builds one from a recording (:func:`nlos.data.accumulate`, :func:`nlos.data.make_sample`)."""
         self.frames.append((t, np.array(points[:, :4], dtype=np.float32), np.array(ego_pose, dtype=np.float64), image))
-        counts = [len(f[1]) for f in self.frames]
-        cam = self.camera
-        seq = Sequence(name="live", ego="dynamic", split=None, layout=None, time=np.array([f[0] for f in self.frames]),
-                       offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
-                       points=np.concatenate([f[1] for f in self.frames]), labels=np.full(sum(counts), -1, dtype=np.int64),
-                       odometry=np.stack([f[2] for f in self.frames]), pose=None, radar_mount=self.mount,
-                       radar_height=self.height)
-        if cam is not None:
-            seq.images = np.stack([f[3] for f in self.frames])
-            seq.camera = {"model": cam.model, "width": cam.width, "height": cam.height, "hfov_deg": cam.hfov_deg,
-                          "mount": list(cam.mount)}
-            seq.cam_to_radar = self.cam_to_radar
-        return FrameDataset([seq], self.cfg.data, use_camera=self.cfg.uses_camera)[len(self.frames) - 1]
+        newest_first = list(self.frames)[::-1]
+        poses = radar_poses(np.stack([f[2] for f in newest_first]), self.mount)
+        pts, kept = accumulate([f[1].astype(np.float64) for f in newest_first], poses, 0)
+        period = self.cfg.data.frame_period
+        age = np.concatenate([np.full(len(f[1]), j * period) for j, (f, ok) in enumerate(zip(newest_first, kept)) if ok])
+        camera = {}
+        if self.camera is not None:
+            camera = dict(image=image, rays=self.rays, camera_origin=self.cam_to_radar[:3, 3])
+        return make_sample(pts, age, len(points), self.cfg.data, **camera)
 
 
 @dataclass

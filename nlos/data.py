@@ -25,7 +25,7 @@ from .datasets import Sequence
 from .features import POINT_FEATURES
 from .labels import compensate, local_tangents, radar_poses, splat_surface
 
-__all__ = ["DataConfig", "FrameDataset", "collate", "camera_rays"]
+__all__ = ["DataConfig", "Sample", "Batch", "FrameDataset", "collate", "camera_rays", "accumulate", "make_sample"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,56 @@ class DataConfig(Schema):
                              f"along the surface, got {self.sigma_parallel}")
 
 
+@dataclass
+class Sample:
+    """One frame as a point classifier reads it (:meth:`FrameDataset.__getitem__`).
+
+    ``points`` (N, 5) float32 ``[x, y, doppler, rcs, age]`` (:data:`nlos.features.POINT_FEATURES`)
+    in the newest frame's radar frame, that frame's ``n_query`` points first (the ones classified);
+    ``labels`` (n_query,) int64 their classes (-1: unknown); ``surface`` (H, W) float32 the
+    pseudo ground-truth reflector map; ``sequence``, ``frame``: where it comes from; ``ego``: the
+    ego condition. With a camera: ``image`` (3, H_img, W_img) float32 in [0, 1], ``semantic``
+    (H_img, W_img) int64 (None where unlabelled), ``rays`` (h, w, 3) float32 unit lift rays and
+    ``camera_origin`` (3,) float32, both in the radar frame (m)."""
+
+    points: torch.Tensor
+    n_query: int
+    labels: torch.Tensor
+    surface: torch.Tensor
+    sequence: int
+    frame: int
+    ego: str
+    image: torch.Tensor | None = None
+    semantic: torch.Tensor | None = None
+    rays: torch.Tensor | None = None
+    camera_origin: torch.Tensor | None = None
+
+
+@dataclass
+class Batch:
+    """Samples stacked by :func:`collate` (B of them).
+
+    ``points`` (N, 5) every sample's points concatenated, ``batch`` (N,) long the sample of each
+    row; ``query`` (M,) long the rows to classify (each sample's newest frame) and ``labels``
+    (M,) their classes; ``surface`` (B, H, W); ``size``: B; ``ego`` and ``frame`` (sequence,
+    frame index) per sample. Camera tensors where every sample has them (else None): ``image``
+    (B, 3, H_img, W_img), ``semantic`` (B, H_img, W_img), ``rays`` (B, h, w, 3),
+    ``camera_origin`` (B, 3)."""
+
+    points: torch.Tensor
+    batch: torch.Tensor
+    query: torch.Tensor
+    labels: torch.Tensor
+    surface: torch.Tensor
+    size: int
+    ego: list[str]
+    frame: list[tuple[int, int]]
+    image: torch.Tensor | None = None
+    semantic: torch.Tensor | None = None
+    rays: torch.Tensor | None = None
+    camera_origin: torch.Tensor | None = None
+
+
 def _resize_nearest(img: np.ndarray, scale: float) -> np.ndarray:
     if scale == 1.0:
         return img
@@ -67,17 +117,66 @@ def _resize_nearest(img: np.ndarray, scale: float) -> np.ndarray:
     return img[rows][:, cols]
 
 
-def camera_rays(seq: Sequence, stride: int, scale: float = 1.0) -> np.ndarray:
+def camera_rays(camera: CameraConfig, cam_to_radar: np.ndarray, stride: int, scale: float = 1.0) -> np.ndarray:
     """Unit rays (h, w, 3) in the radar frame through the centres of ``stride``-pixel cells of the
-    camera image resized by ``scale``."""
-    cam = seq.camera
-    cfg = CameraConfig(model=cam["model"], width=cam["width"], height=cam["height"], hfov_deg=cam["hfov_deg"], mount=tuple(cam["mount"]))
+    image of ``camera`` resized by ``scale``; ``cam_to_radar`` (4, 4) the camera's pose in the
+    radar frame."""
     pixels = stride / scale  # original pixels per cell
-    h = int(round(cam["height"] * scale)) // stride
-    w = int(round(cam["width"] * scale)) // stride
+    h = int(round(camera.height * scale)) // stride
+    w = int(round(camera.width * scale)) // stride
     v, u = np.meshgrid((np.arange(h) + 0.5) * pixels - 0.5, (np.arange(w) + 0.5) * pixels - 0.5, indexing="ij")
-    rays = unproject(cfg, np.column_stack([u.ravel(), v.ravel()]))  # optical frame
-    return (rays @ seq.cam_to_radar[:3, :3].T).reshape(h, w, 3).astype(np.float32)
+    rays = unproject(camera, np.column_stack([u.ravel(), v.ravel()]))  # optical frame
+    return (rays @ cam_to_radar[:3, :3].T).reshape(h, w, 3).astype(np.float32)
+
+
+def accumulate(frames: list[np.ndarray], poses: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points of several frames moved into the radar frame of frame ``target`` of them.
+
+    ``frames``: each (n_i, C) float64, x and y first, in its own radar frame; ``poses``
+    (len(frames), 3) the radar pose ``[x, y, yaw]`` of each (odometry). A frame whose pose, or
+    the target's, is not finite cannot be moved and is left out (the target's own points never
+    are). Returns the points (n, C) in ``frames`` order and (len(frames),) which frames were kept."""
+    known = bool(np.isfinite(poses[target]).all())
+    kept = np.array([j == target or (known and bool(np.isfinite(p).all())) for j, p in enumerate(poses)], dtype=bool)
+    out = []
+    for j, (pts, pose) in enumerate(zip(frames, poses)):
+        if kept[j]:
+            pts = pts.copy()
+            if j != target:
+                pts[:, :2] = compensate(pts[:, :2], pose, poses[target])
+            out.append(pts)
+    return (np.concatenate(out) if out else np.zeros((0, frames[0].shape[1] if frames else 4))), kept
+
+
+def make_sample(points: np.ndarray, age: np.ndarray, n_query: int, config: DataConfig, labels: np.ndarray | None = None,
+                surface: np.ndarray | None = None, image: np.ndarray | None = None, semantic: np.ndarray | None = None,
+                rays: np.ndarray | None = None, camera_origin: np.ndarray | None = None, sequence: int = -1, frame: int = 0,
+                ego: str = "dynamic") -> Sample:
+    """The :class:`Sample` of accumulated ``points`` (n, 4) ``[x, y, doppler, rcs]`` with their
+    ``age`` (n,) s, the newest frame's ``n_query`` first; ``labels`` (n_query,) (None: unknown),
+    ``surface`` (H, W) pseudo ground truth (None: none, zeros); camera ``image`` (H, W, 3) uint8
+    and ``semantic`` (H, W) at full resolution (resized by ``config.image_scale``), ``rays`` (h, w, 3)
+    and ``camera_origin`` (3,) in the radar frame. What a recording's frame and a live one share."""
+    pts = np.array(points, dtype=np.float64)
+    # a source without Doppler or strength (a TI cloud without velocity) has NaN there: no evidence
+    pts[:, 2:4] = np.nan_to_num(pts[:, 2:4], nan=0.0)
+    sample = Sample(
+        points=torch.from_numpy(np.column_stack([pts, age]).astype(np.float32)),
+        n_query=int(n_query),
+        labels=torch.from_numpy(np.full(n_query, -1, dtype=np.int64) if labels is None else labels),
+        surface=torch.from_numpy(np.zeros(config.bev.shape, dtype=np.float32) if surface is None else surface),
+        sequence=sequence,
+        frame=frame,
+        ego=ego,
+    )
+    if image is not None:
+        img = _resize_nearest(image, config.image_scale)
+        sample.image = torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))).float() / 255.0
+        if semantic is not None:
+            sample.semantic = torch.from_numpy(_resize_nearest(semantic, config.image_scale).astype(np.int64))
+        sample.rays = torch.from_numpy(rays)
+        sample.camera_origin = torch.from_numpy(np.asarray(camera_origin, dtype=np.float32))
+    return sample
 
 
 class FrameDataset(Dataset):
@@ -106,29 +205,17 @@ class FrameDataset(Dataset):
     def __len__(self) -> int:
         return len(self.index)
 
-    def _accumulate(self, si: int, k: int, frames: range, keep=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Points of ``frames`` in frame ``k``'s radar frame: features (n, 4), rows (n,), age (n,)."""
+    def _accumulate(self, si: int, k: int, frames: range, keep=None) -> tuple[np.ndarray, np.ndarray]:
+        """Points of ``frames`` (those in the sequence) in frame ``k``'s radar frame, only those
+        whose labels pass ``keep``: features (n, 4) and age (n,) s."""
         seq, poses = self.sequences[si], self._poses[si]
-        feats, rows, ages = [], [], []
-        for f in frames:
-            if not 0 <= f < seq.n_frames:
-                continue
-            # a past frame whose pose (or the current one's) is unknown cannot be moved: left out
-            if f != k and not (np.isfinite(poses[f]).all() and np.isfinite(poses[k]).all()):
-                continue
-            sl = seq.frame(f)
-            idx = np.arange(sl.start, sl.stop)
-            if keep is not None:
-                idx = idx[keep(seq.labels[idx])]
-            pts = seq.points[idx].astype(np.float64)
-            if f != k:
-                pts[:, :2] = compensate(pts[:, :2], poses[f], poses[k])
-            feats.append(pts)
-            rows.append(idx)
-            ages.append(np.full(len(idx), (k - f) * self.config.frame_period))
-        if not feats:
-            return np.zeros((0, 4)), np.zeros(0, dtype=np.int64), np.zeros(0)
-        return np.concatenate(feats), np.concatenate(rows), np.concatenate(ages)
+        frames = [f for f in frames if 0 <= f < seq.n_frames]
+        rows = [np.arange(seq.frame(f).start, seq.frame(f).stop) for f in frames]
+        if keep is not None:
+            rows = [r[keep(seq.labels[r])] for r in rows]
+        pts, kept = accumulate([seq.points[r].astype(np.float64) for r in rows], poses[frames], frames.index(k))
+        ages = [np.full(len(r), (k - f) * self.config.frame_period) for f, r, ok in zip(frames, rows, kept) if ok]
+        return pts, (np.concatenate(ages) if ages else np.zeros(0))
 
     def surface(self, si: int, k: int) -> np.ndarray:
         """The pseudo ground-truth surface map (H, W) of frame ``k`` of sequence ``si``."""
@@ -136,7 +223,7 @@ class FrameDataset(Dataset):
         if key not in self._surface:
             cfg = self.config
             frames = range(k - cfg.surface_past, k + cfg.surface_future + 1)
-            pts, _, _ = self._accumulate(si, k, frames, keep=lambda lab: lab == Label.FIRST_SURFACE)
+            pts, _ = self._accumulate(si, k, frames, keep=lambda lab: lab == Label.FIRST_SURFACE)
             xy = pts[:, :2]
             tangent = local_tangents(xy, cfg.tangent_radius)
             self._surface[key] = splat_surface(xy, tangent, cfg.bev, cfg.sigma_parallel, cfg.sigma_perp).astype(np.float16)
@@ -144,63 +231,48 @@ class FrameDataset(Dataset):
 
     def _camera_rays(self, si: int) -> np.ndarray:
         if si not in self._rays:
-            self._rays[si] = camera_rays(self.sequences[si], self.config.camera_stride, self.config.image_scale)
+            seq = self.sequences[si]
+            self._rays[si] = camera_rays(seq.camera_config(), seq.cam_to_radar, self.config.camera_stride, self.config.image_scale)
         return self._rays[si]
 
-    def __getitem__(self, i: int) -> dict:
+    def __getitem__(self, i: int) -> Sample:
         si, k = self.index[i]
         seq = self.sequences[si]
-        cfg = self.config
-        pts, rows, age = self._accumulate(si, k, range(k, k - cfg.history, -1))
-        # a source without Doppler or strength (a TI cloud without velocity) has NaN there: no evidence
-        pts[:, 2:4] = np.nan_to_num(pts[:, 2:4], nan=0.0)
-        n_query = seq.frame(k).stop - seq.frame(k).start
-        sample = {
-            "points": torch.from_numpy(np.column_stack([pts, age]).astype(np.float32)),
-            "n_query": n_query,
-            "labels": torch.from_numpy(seq.labels[seq.frame(k)]),
-            "surface": torch.from_numpy(self.surface(si, k)),
-            "sequence": si,
-            "frame": k,
-            "ego": seq.ego,
-        }
+        pts, age = self._accumulate(si, k, range(k, k - self.config.history, -1))
+        camera = {}
         if self.use_camera:
-            img = _resize_nearest(seq.images[k], cfg.image_scale)
-            sample["image"] = torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))).float() / 255.0
-            if seq.semantic is not None:
-                sample["semantic"] = torch.from_numpy(_resize_nearest(seq.semantic[k], cfg.image_scale).astype(np.int64))
-            sample["rays"] = torch.from_numpy(self._camera_rays(si))
-            sample["camera_origin"] = torch.from_numpy(seq.cam_to_radar[:3, 3].astype(np.float32))
-        return sample
+            camera = dict(image=seq.images[k], semantic=None if seq.semantic is None else seq.semantic[k],
+                          rays=self._camera_rays(si), camera_origin=seq.cam_to_radar[:3, 3])
+        return make_sample(pts, age, seq.frame(k).stop - seq.frame(k).start, self.config, seq.labels[seq.frame(k)],
+                           self.surface(si, k), sequence=si, frame=k, ego=seq.ego, **camera)
 
 
-def collate(samples: list[dict]) -> dict:
-    """Stack a list of samples into a batch.
-
-    Points of all samples are concatenated: ``points`` (N, 5) with ``batch`` (N,) the sample
-    index; ``query`` (M,) indexes the rows to classify (each sample's current frame) and
-    ``labels`` (M,) their classes. Images (B, 3, H, W), ``semantic`` (B, H, W), ``rays``
-    (B, h, w, 3), ``camera_origin`` (B, 3), ``surface`` (B, H_bev, W_bev).
-    """
+def collate(samples: list[Sample]) -> Batch:
+    """Stack samples into a :class:`Batch`: their points concatenated, the camera tensors (where
+    every sample has them) stacked."""
     points, batch, query = [], [], []
     start = 0
     for b, s in enumerate(samples):
-        n = len(s["points"])
-        points.append(s["points"])
+        n = len(s.points)
+        points.append(s.points)
         batch.append(torch.full((n,), b, dtype=torch.long))
-        query.append(torch.arange(start, start + s["n_query"]))
+        query.append(torch.arange(start, start + s.n_query))
         start += n
-    out = {
-        "points": torch.cat(points) if points else torch.zeros(0, len(POINT_FEATURES)),
-        "batch": torch.cat(batch),
-        "query": torch.cat(query),
-        "labels": torch.cat([s["labels"] for s in samples]),
-        "surface": torch.stack([s["surface"] for s in samples]),
-        "size": len(samples),
-        "ego": [s["ego"] for s in samples],
-        "frame": [(s["sequence"], s["frame"]) for s in samples],
-    }
-    for key in ("image", "semantic", "rays", "camera_origin"):
-        if all(key in s for s in samples):
-            out[key] = torch.stack([s[key] for s in samples])
-    return out
+
+    def stacked(name: str) -> torch.Tensor | None:
+        return torch.stack([getattr(s, name) for s in samples]) if all(getattr(s, name) is not None for s in samples) else None
+
+    return Batch(
+        points=torch.cat(points) if points else torch.zeros(0, len(POINT_FEATURES)),
+        batch=torch.cat(batch),
+        query=torch.cat(query),
+        labels=torch.cat([s.labels for s in samples]),
+        surface=torch.stack([s.surface for s in samples]),
+        size=len(samples),
+        ego=[s.ego for s in samples],
+        frame=[(s.sequence, s.frame) for s in samples],
+        image=stacked("image"),
+        semantic=stacked("semantic"),
+        rays=stacked("rays"),
+        camera_origin=stacked("camera_origin"),
+    )

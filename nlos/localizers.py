@@ -28,7 +28,7 @@ import torch
 from .baselines.park import ParkConfig, park
 from .baselines.scheiner import ScheinerConfig, scheiner
 from .bev import BevConfig
-from .data import collate
+from .data import Sample, collate
 from .tracer import Estimates, TracerConfig, trace, trace_with_walls
 
 __all__ = ["CameraView", "FrameInputs", "Localizer", "Proposed", "FixedGeometry", "Scheiner", "Park", "can_run",
@@ -142,7 +142,7 @@ class Park:
         return park(frame.xy, frame.doppler, frame.radar_velocity, cam.semantic, cam.rays, cam.origin, cam.ground_z, self.cfg)
 
 
-def predict(model: torch.nn.Module, sample: dict) -> tuple[np.ndarray, np.ndarray | None]:
+def predict(model: torch.nn.Module, sample: Sample) -> tuple[np.ndarray, np.ndarray | None]:
     """A point classifier on one sample (:class:`nlos.data.FrameDataset`'s): the classes (n,) of
     the sample's query points (its newest frame's) and the reflector probability map (H, W;
     None for a model without a surface head)."""
@@ -163,7 +163,7 @@ class Located:
     trace_s: float
 
 
-def locate(model: torch.nn.Module, sample: dict, frame: FrameInputs, localizer: Localizer) -> Located:
+def locate(model: torch.nn.Module, sample: Sample, frame: FrameInputs, localizer: Localizer) -> Located:
     """The method on one frame: :func:`predict` on ``sample`` (whose query points are
     ``frame``'s points, in order), then ``localizer`` (:class:`Proposed` for the paper's method)
     on the predicted classes and map."""

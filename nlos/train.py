@@ -30,11 +30,11 @@ from sim.schema import ConfigError, FieldError, Schema, from_dict, load_over, sp
 
 from .bev import BevConfig
 from .checkpoint import CHECKPOINT, LAST, RunError, claim_run, load_checkpoint, save_checkpoint
-from .data import DataConfig, FrameDataset, collate
+from .data import Batch, DataConfig, FrameDataset, collate
 from .datasets import Sequence, open_dataset
 from .finetune import InitConfig, freeze, initialise, param_groups, read_source, train_mode
 from .metrics import confusion, point_metrics, surface_metrics
-from .models import (ARCHITECTURES, CAMERA_STRIDE, ModelConfig, PointNet2Config, PointTransformerConfig, build_model, count_parameters,
+from .models import (ARCHITECTURES, CAMERA_STRIDE, ModelConfig, Outputs, PointNet2Config, PointTransformerConfig, build_model, count_parameters,
                      macs_per_frame)
 
 __all__ = ["TrainConfig", "QUICK", "load_train_config", "train", "load_run", "predict", "evaluate_model", "ablation_configs",
@@ -120,9 +120,9 @@ def _class_weights(sequences: list[Sequence]) -> torch.Tensor:
     return torch.tensor(w / w.mean(), dtype=torch.float32)
 
 
-def losses(out, batch: dict, cfg: TrainConfig, weights: torch.Tensor | None) -> dict[str, torch.Tensor]:
+def losses(out: Outputs, batch: Batch, cfg: TrainConfig, weights: torch.Tensor | None) -> dict[str, torch.Tensor]:
     """L_pt (Eq. 10), L_surf (Eq. 14) and L_sem; ``total`` their weighted sum."""
-    labels = batch["labels"]
+    labels = batch.labels
     known = labels >= 0
     if known.any():
         pt = F.cross_entropy(out.point_logits[known], labels[known], weight=weights)
@@ -131,13 +131,13 @@ def losses(out, batch: dict, cfg: TrainConfig, weights: torch.Tensor | None) -> 
     total = pt
     terms = {"point": pt}
     if out.surface_logits is not None:
-        surf = F.binary_cross_entropy_with_logits(out.surface_logits, batch["surface"])
+        surf = F.binary_cross_entropy_with_logits(out.surface_logits, batch.surface)
         total = total + cfg.surface_weight * surf
         terms["surface"] = surf
     # real recordings have no semantic maps: the auxiliary loss needs them
-    if out.semantic_logits is not None and cfg.aux_loss and "semantic" in batch:
-        sem_logits = F.interpolate(out.semantic_logits, size=batch["semantic"].shape[-2:], mode="bilinear", align_corners=False)
-        sem = F.cross_entropy(sem_logits, batch["semantic"])
+    if out.semantic_logits is not None and cfg.aux_loss and batch.semantic is not None:
+        sem_logits = F.interpolate(out.semantic_logits, size=batch.semantic.shape[-2:], mode="bilinear", align_corners=False)
+        sem = F.cross_entropy(sem_logits, batch.semantic)
         total = total + cfg.semantic_weight * sem
         terms["semantic"] = sem
     terms["total"] = total
@@ -160,11 +160,11 @@ def evaluate_model(model: torch.nn.Module, dataset: FrameDataset, batch_size: in
     surf = {k: ([], []) for k in cms}
     for batch, out in predict(model, dataset, batch_size, range(0, len(dataset), stride)):
         pred = out.point_logits.argmax(1).numpy()
-        labels = batch["labels"].numpy()
-        qb = batch["batch"][batch["query"]].numpy()
+        labels = batch.labels.numpy()
+        qb = batch.batch[batch.query].numpy()
         prob = torch.sigmoid(out.surface_logits).numpy() if out.surface_logits is not None else None
-        gt = batch["surface"].numpy()
-        for b, ego in enumerate(batch["ego"]):
+        gt = batch.surface.numpy()
+        for b, ego in enumerate(batch.ego):
             m = qb == b
             for key in ("all", ego):
                 if key in cms:

@@ -1,7 +1,7 @@
 """Class ids shared by the simulator, the dataset format, the method and its reports.
 
-Radar point classes (docs/dataset.md, "Class ids"; paper supp. 1.3) and camera/lidar semantic classes. The integer
-ids are fixed: datasets store them.
+Radar point classes (docs/dataset.md, "Class ids"; paper supp. 1.3) and camera/lidar semantic
+classes. The integer ids are fixed: datasets store them.
 """
 
 from __future__ import annotations

@@ -140,7 +140,7 @@ def localized_frames(model: torch.nn.Module, cfg: TrainConfig, sequences: list[S
         seq = sequences[si]
         if si not in odometry:
             odometry[si] = radar_poses(seq.odometry, seq.radar_mount) if seq.odometry is not None else None
-            rays[si] = camera_rays(seq, 4) if seq.images is not None else None
+            rays[si] = camera_rays(seq.camera_config(), seq.cam_to_radar, 4) if seq.images is not None else None
         sl = seq.frame(k)
         pose = seq.radar_pose[k]
         walls, normals = _walls_in_radar(seq, pose)

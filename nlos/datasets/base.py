@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sim.camera import CameraConfig
 from sim.stats import Recording
 
 from ..labels import radar_poses
@@ -86,6 +87,15 @@ class Sequence:
             return np.asarray(self.radar_pose, dtype=np.float64)[:, [0, 1, 3]]
         ego = self.pose if self.pose is not None else self.odometry
         return radar_poses(ego, self.radar_mount) if ego is not None else np.zeros((self.n_frames, 3))
+
+    def camera_config(self) -> CameraConfig:
+        """The camera as a :class:`sim.camera.CameraConfig` (its intrinsics; the pose is
+        ``cam_to_radar``)."""
+        if self.camera is None:
+            raise ValueError(f"{self.name}: no camera")
+        cam = self.camera
+        return CameraConfig(model=cam["model"], width=cam["width"], height=cam["height"], hfov_deg=cam["hfov_deg"],
+                            mount=tuple(cam["mount"]))
 
     def recording(self) -> Recording:
         """The sequence as the realism report reads it (:func:`sim.stats.realism_report`)."""

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import torch
 from torch import nn
@@ -13,6 +13,9 @@ from ..bev import BevConfig
 from .fusion import FusionModel, ModelConfig
 from .point_transformer import PointTransformer, PointTransformerConfig
 from .pointnet2 import PointNet2, PointNet2Config
+
+if TYPE_CHECKING:
+    from ..data import Batch
 
 __all__ = ["ARCHITECTURES", "CONFIGS", "build_model", "count_parameters", "macs_per_frame"]
 
@@ -48,7 +51,7 @@ def count_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters() if p.requires_grad)
 
 
-def macs_per_frame(model: nn.Module, batch) -> int:
+def macs_per_frame(model: nn.Module, batch: Batch) -> int:
     """Multiply-accumulates of one forward pass per frame of ``batch`` (PyTorch's FLOP counter / 2)."""
     from torch.utils.flop_counter import FlopCounterMode
 
@@ -57,4 +60,4 @@ def macs_per_frame(model: nn.Module, batch) -> int:
     with torch.no_grad(), FlopCounterMode(display=False) as counter:
         model(batch)
     model.train(was)
-    return counter.get_total_flops() // 2 // batch["size"]
+    return counter.get_total_flops() // 2 // batch.size

@@ -10,6 +10,7 @@ assignment (Eq. 6-7, supp. Table 6) at 1/4 BEV resolution; a decoder back to ful
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 import torch.nn.functional as F
@@ -21,6 +22,9 @@ from sim.schema import FieldError, Schema, spec
 from ..bev import BevConfig
 from .outputs import Outputs
 from .points import CELL_INPUTS, cell_inputs, padded_layout
+
+if TYPE_CHECKING:
+    from ..data import Batch
 
 __all__ = ["ModelConfig", "FusionModel", "QKV_ASSIGNMENTS", "CAMERA_STRIDE"]
 
@@ -238,13 +242,13 @@ class FusionModel(nn.Module):
             nn.Linear(c // 2 + 2 * c + CELL_INPUTS, 64), nn.ReLU(inplace=True), nn.Linear(64, 64), nn.ReLU(inplace=True), nn.Linear(64, N_CLASSES)
         )
 
-    def forward(self, batch: dict) -> Outputs:
-        size = batch["size"]
-        full, half, quarter = self.radar(batch["points"], batch["batch"], size)
+    def forward(self, batch: Batch) -> Outputs:
+        size = batch.size
+        full, half, quarter = self.radar(batch.points, batch.batch, size)
         semantic = None
         feats = {"radar": quarter}
         if self.camera is not None:
-            _, cam_quarter, semantic = self.camera(batch["image"], batch["rays"], batch["camera_origin"])
+            _, cam_quarter, semantic = self.camera(batch.image, batch.rays, batch.camera_origin)
             feats["camera"] = cam_quarter
         # B x (H/4 W/4) x 2C tokens
         tokens = {m: f.flatten(2).transpose(1, 2) for m, f in feats.items()}
@@ -257,12 +261,12 @@ class FusionModel(nn.Module):
         up = F.interpolate(mid, size=full.shape[-2:], mode="bilinear", align_corners=False)
         bev = self.up_full(torch.cat([up, full], 1))
         surface = self.surface_head(bev)[:, 0]
-        q = batch["query"]
-        pts = batch["points"][q]
+        q = batch.query
+        pts = batch.points[q]
         # grid_sample wants (u, v) = (y, x) normalised to [-1, 1]; each sample's points in its own
         # row of one grid: B x 1 x M_max x 2 (the unused tail of a row samples nothing used)
         u, v = self.bev.normalised(pts[:, :2])
-        qb = batch["batch"][q]
+        qb = batch.batch[q]
         rank, _, slots = padded_layout(qb, size)
         g = pts.new_zeros(size, 1, max(slots.shape[1], 1), 2)
         g[qb, 0, rank] = torch.stack([u, v], -1)

@@ -18,6 +18,7 @@ found one sample at a time (:func:`nlos.models.points.knn`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 import torch.nn.functional as F
@@ -28,6 +29,9 @@ from sim.schema import FieldError, Schema, spec
 
 from .outputs import Outputs
 from .points import INPUTS, knn, mlp, point_features
+
+if TYPE_CHECKING:
+    from ..data import Batch
 
 __all__ = ["PointTransformerConfig", "PointTransformer", "neighbour_rows"]
 
@@ -155,12 +159,12 @@ class PointTransformer(nn.Module):
         self.blocks = nn.ModuleList(PointTransformerBlock(c, cfg.share, cfg.position_hidden) for _ in range(cfg.blocks))
         self.head = nn.Sequential(*mlp((c, cfg.head)), nn.Dropout(cfg.dropout), nn.Linear(cfg.head, N_CLASSES))
 
-    def forward(self, batch: dict) -> Outputs:
-        points, sample, query = batch["points"], batch["batch"], batch["query"]
+    def forward(self, batch: Batch) -> Outputs:
+        points, sample, query = batch.points, batch.batch, batch.query
         x = self.embed(point_features(points))  # N x C
         if len(points):
             xy = points[:, :2]
-            nbr, valid = neighbour_rows(xy, sample, batch["size"], self.cfg.neighbours)  # N x k
+            nbr, valid = neighbour_rows(xy, sample, batch.size, self.cfg.neighbours)  # N x k
             every = torch.arange(len(points), device=points.device)
             for block in self.blocks[:-1]:
                 x = block(x, xy, nbr, valid, every)

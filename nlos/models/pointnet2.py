@@ -15,6 +15,7 @@ so the model is deterministic. The point ops it shares with the point transforme
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 from torch import nn
@@ -24,6 +25,9 @@ from sim.schema import FieldError, Schema, spec
 
 from .outputs import Outputs
 from .points import FAR, INPUTS, knn, mlp, padded_layout, point_features
+
+if TYPE_CHECKING:
+    from ..data import Batch
 
 __all__ = ["PointNet2Config", "PointNet2", "farthest_point_sample"]
 
@@ -164,12 +168,12 @@ class PointNet2(nn.Module):
             *mlp((cfg.fp1[-1], cfg.head)), nn.Dropout(cfg.dropout), nn.Linear(cfg.head, N_CLASSES)
         )
 
-    def forward(self, batch: dict) -> Outputs:
-        points, sample, query = batch["points"], batch["batch"], batch["query"]
+    def forward(self, batch: Batch) -> Outputs:
+        points, sample, query = batch.points, batch.batch, batch.query
         feats = point_features(points)  # N x 5
         if len(points) == 0:
             return Outputs(self.head(feats.new_zeros(0, self.cfg.fp1[-1])))
-        pos, rows, mask = padded_layout(sample, batch["size"])
+        pos, rows, mask = padded_layout(sample, batch.size)
         m = mask[..., None]
         xy = points[rows, :2] * m  # B x N_max x 2, zero where padded
         f0 = feats[rows] * m  # B x N_max x 5

@@ -63,11 +63,11 @@ def test_the_online_localizer_builds_the_samples_of_the_offline_pipeline(tiny_da
             v = radar_velocity(radar_poses(seq.odometry, seq.radar_mount), k, seq.time)
             np.testing.assert_allclose(online.radar_velocity(), v, rtol=1e-9)
             assert np.hypot(*v) > 0.5
-        assert live["n_query"] == ref["n_query"]
-        assert torch.equal(live["points"], ref["points"])  # the K frames, compensated by the same odometry
-        assert torch.equal(live["image"], ref["image"])
-        torch.testing.assert_close(live["rays"], ref["rays"], atol=1e-5, rtol=0)  # camera pose from the mounts
-        torch.testing.assert_close(live["camera_origin"], ref["camera_origin"], atol=1e-5, rtol=0)
+        assert live.n_query == ref.n_query
+        assert torch.equal(live.points, ref.points)  # the K frames, compensated by the same odometry
+        assert torch.equal(live.image, ref.image)
+        torch.testing.assert_close(live.rays, ref.rays, atol=1e-5, rtol=0)  # camera pose from the mounts
+        torch.testing.assert_close(live.camera_origin, ref.camera_origin, atol=1e-5, rtol=0)
 
 
 def _crossing() -> ScenarioSpec:

@@ -26,32 +26,32 @@ def test_sample_holds_k_frames_of_points_with_their_age(sequences):
     s = ds[k]
     n_k = seq.offsets[k + 1] - seq.offsets[k]
     total = seq.offsets[k + 1] - seq.offsets[k - 2]
-    assert s["points"].shape == (total, 5) and s["n_query"] == n_k
-    age = s["points"][:, 4].numpy()
+    assert s.points.shape == (total, 5) and s.n_query == n_k
+    age = s.points[:, 4].numpy()
     assert np.all(age[:n_k] == 0)
     assert sorted(set(np.round(age, 6))) == [0.0, 0.1, 0.2]
     # the query rows are the frame's own points, untouched, with their labels
-    np.testing.assert_allclose(s["points"][:n_k, :4].numpy(), seq.points[seq.frame(k)], rtol=1e-6)
-    assert torch.equal(s["labels"], torch.from_numpy(seq.labels[seq.frame(k)]))
+    np.testing.assert_allclose(s.points[:n_k, :4].numpy(), seq.points[seq.frame(k)], rtol=1e-6)
+    assert torch.equal(s.labels, torch.from_numpy(seq.labels[seq.frame(k)]))
     # the first frame has no history
-    assert ds[0]["points"].shape[0] == seq.offsets[1]
+    assert ds[0].points.shape[0] == seq.offsets[1]
 
 
 def test_collate_concatenates_and_indexes(sequences):
     ds = FrameDataset(sequences, CFG)
     items = [ds[2], ds[7]]
     b = collate(items)
-    n0, n1 = len(items[0]["points"]), len(items[1]["points"])
-    assert b["points"].shape == (n0 + n1, 5) and b["batch"].tolist() == [0] * n0 + [1] * n1
-    assert b["query"].tolist() == list(range(items[0]["n_query"])) + list(range(n0, n0 + items[1]["n_query"]))
-    assert b["image"].shape == (2, 3, 32, 64) and b["image"].dtype == torch.float32
-    assert b["semantic"].dtype == torch.int64 and b["surface"].shape == (2, *CFG.bev.shape)
-    assert b["rays"].shape == (2, 4, 8, 3)
+    n0, n1 = len(items[0].points), len(items[1].points)
+    assert b.points.shape == (n0 + n1, 5) and b.batch.tolist() == [0] * n0 + [1] * n1
+    assert b.query.tolist() == list(range(items[0].n_query)) + list(range(n0, n0 + items[1].n_query))
+    assert b.image.shape == (2, 3, 32, 64) and b.image.dtype == torch.float32
+    assert b.semantic.dtype == torch.int64 and b.surface.shape == (2, *CFG.bev.shape)
+    assert b.rays.shape == (2, 4, 8, 3)
 
 
 def test_camera_rays_point_forward_from_the_camera(sequences):
     ds = FrameDataset(sequences, CFG)
-    rays = ds[0]["rays"].numpy()
+    rays = ds[0].rays.numpy()
     np.testing.assert_allclose(np.linalg.norm(rays, axis=-1), 1.0, atol=1e-5)
     # the camera looks forward and slightly down (pitch 5 deg): central rays have x > 0.95
     centre = rays[rays.shape[0] // 2, rays.shape[1] // 2]
@@ -81,3 +81,22 @@ def test_a_camera_model_casts_its_rays_through_the_encoders_cells():
         TrainConfig(data=DataConfig(camera_stride=CAMERA_STRIDE // 2))
     # a model without the camera branch reads no rays: any stride is its own business
     assert TrainConfig(data=DataConfig(camera_stride=4), architecture="pointnet2").data.camera_stride == 4
+
+
+def test_accumulate_moves_past_frames_into_the_newest_and_drops_unknown_poses():
+    from nlos.data import accumulate
+
+    newest = np.array([[2.0, 0.0, 1.0, 5.0]])
+    older = np.array([[1.0, 0.0, -1.0, 3.0], [0.0, 1.0, 0.0, 0.0]])
+    lost = np.array([[9.0, 9.0, 0.0, 0.0]])
+    # the radar moved 1 m forward and turned left by 90 deg: a point 1 m ahead of the old pose is
+    # at the new pose's origin; one 1 m to the old pose's left, at world (0, 1), is 1 m ahead of
+    # the new pose (which faces +y) and 1 m to its left
+    poses = np.array([[1.0, 0.0, np.pi / 2], [0.0, 0.0, 0.0], [np.nan, 0.0, 0.0]])
+    pts, kept = accumulate([newest, older, lost], poses, 0)
+    assert kept.tolist() == [True, True, False]
+    np.testing.assert_allclose(pts[:, :2], [[2.0, 0.0], [0.0, 0.0], [1.0, 1.0]], atol=1e-12)
+    np.testing.assert_array_equal(pts[:, 2:], [[1.0, 5.0], [-1.0, 3.0], [0.0, 0.0]])  # Doppler and RCS ride along
+    # a target of unknown pose keeps only its own points
+    pts, kept = accumulate([lost, older], poses[[2, 1]], 0)
+    assert kept.tolist() == [True, False] and np.array_equal(pts, lost)

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from nlos.bev import BevConfig
+from nlos.data import Batch, Sample
 from nlos.localizers import FixedGeometry, FrameInputs, Park, Proposed, Scheiner, can_run, locate, predict
 from nlos.tracer import trace, trace_with_walls
 from nlos.baselines.scheiner import scheiner
@@ -22,9 +23,9 @@ class _Fixed(torch.nn.Module):
         super().__init__()
         self.classes, self.surface = torch.as_tensor(classes), torch.as_tensor(surface_logits, dtype=torch.float32)
 
-    def forward(self, batch: dict) -> Outputs:
+    def forward(self, batch: Batch) -> Outputs:
         logits = torch.nn.functional.one_hot(self.classes, 6).float()
-        return Outputs(logits[: len(batch["query"])], self.surface[None])
+        return Outputs(logits[: len(batch.query)], self.surface[None])
 
 
 def _frame() -> FrameInputs:
@@ -52,8 +53,8 @@ def test_locate_feeds_the_models_classes_and_map_to_the_tracer():
     classes = np.array([Label.FIRST] * 8 + [Label.THIRD] * 8)
     logits = np.where(np.arange(bev.shape[1])[None] % 7 == 0, 4.0, -4.0) * np.ones(bev.shape)
     model = _Fixed(classes, logits)
-    sample = {"points": torch.zeros(16, 5), "n_query": 16, "labels": torch.zeros(16, dtype=torch.long),
-              "surface": torch.zeros(bev.shape), "sequence": 0, "frame": 0, "ego": "static"}
+    sample = Sample(points=torch.zeros(16, 5), n_query=16, labels=torch.zeros(16, dtype=torch.long),
+                    surface=torch.zeros(bev.shape), sequence=0, frame=0, ego="static")
     pred, surface = predict(model, sample)
     assert np.array_equal(pred, classes)
     np.testing.assert_allclose(surface, 1 / (1 + np.exp(-logits)), rtol=1e-6)

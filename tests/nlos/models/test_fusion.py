@@ -29,7 +29,7 @@ def test_shapes_and_dtypes_through_the_model(batch):
     model = FusionModel(DATA.bev, SMALL)
     out = model(batch)
     h, w = DATA.bev.shape
-    assert out.point_logits.shape == (len(batch["query"]), 6) and out.point_logits.dtype == torch.float32
+    assert out.point_logits.shape == (len(batch.query), 6) and out.point_logits.dtype == torch.float32
     assert out.surface_logits.shape == (2, h, w)
     assert out.semantic_logits.shape == (2, 6, 4, 8)
 
@@ -64,7 +64,7 @@ def test_radar_only_variant_has_no_camera_and_still_trains(batch):
 def test_every_qkv_assignment_runs(batch, qkv):
     q, k, v = qkv
     model = FusionModel(DATA.bev, dataclasses.replace(SMALL, query=q, key=k, value=v))
-    assert model(batch).point_logits.shape[0] == len(batch["query"])
+    assert model(batch).point_logits.shape[0] == len(batch.query)
 
 
 def test_a_tiny_batch_overfits(batch):
@@ -80,18 +80,18 @@ def test_a_tiny_batch_overfits(batch):
     model.eval()
     with torch.no_grad():
         pred = model(batch).point_logits.argmax(1)
-    known = batch["labels"] >= 0
-    assert (pred[known] == batch["labels"][known]).float().mean() > 0.97
+    known = batch.labels >= 0
+    assert (pred[known] == batch.labels[known]).float().mean() > 0.97
 
 
 def test_a_frame_without_radar_points_passes(batch, tiny_dataset):
     ds = FrameDataset(open_dataset(tiny_dataset), DATA)
     sample = ds[4]
-    empty = dict(sample, points=sample["points"][:0], n_query=0, labels=sample["labels"][:0])
+    empty = dataclasses.replace(sample, points=sample.points[:0], n_query=0, labels=sample.labels[:0])
     b = collate([empty, ds[5]])
     model = FusionModel(DATA.bev, SMALL)
     out = model(b)
-    assert out.point_logits.shape == (len(b["query"]), 6)
+    assert out.point_logits.shape == (len(b.query), 6)
     losses(out, b, TrainConfig(), None)["total"].backward()
     alone = collate([empty])
     out = model(alone)
@@ -136,5 +136,5 @@ def test_inference_folds_batch_norm_and_keeps_samples_apart(batch, tiny_dataset)
     alone = collate([FrameDataset(open_dataset(tiny_dataset), DATA)[3]])
     with torch.no_grad():
         single = model(alone)
-    torch.testing.assert_close(single.point_logits, fused.point_logits[: len(alone["query"])], rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(single.point_logits, fused.point_logits[: len(alone.query)], rtol=1e-5, atol=1e-6)
     torch.testing.assert_close(single.surface_logits, fused.surface_logits[:1], rtol=1e-5, atol=1e-6)

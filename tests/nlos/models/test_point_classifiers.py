@@ -3,9 +3,12 @@ overfitting, empty samples, independence of samples, and the point ops they shar
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 import torch
 
+from nlos.data import Batch
 from nlos.models.point_transformer import PointTransformer, PointTransformerConfig, neighbour_rows
 from nlos.models.pointnet2 import PointNet2, PointNet2Config, farthest_point_sample
 from nlos.models.points import knn, padded_layout
@@ -34,7 +37,7 @@ def _rule(points: torch.Tensor) -> torch.Tensor:
     return torch.where(v > 1.0, 0, torch.where(v < -1.0, 1, region))
 
 
-def make_batch(counts: list[int], n_query: list[int], seed: int = 0) -> dict:
+def make_batch(counts: list[int], n_query: list[int], seed: int = 0) -> Batch:
     """A batch in the layout of :func:`nlos.data.collate`, built by hand."""
     gen = torch.Generator().manual_seed(seed)
     points, sample, query, labels = [], [], [], []
@@ -46,8 +49,9 @@ def make_batch(counts: list[int], n_query: list[int], seed: int = 0) -> dict:
         query.append(torch.arange(start, start + m))
         labels.append(_rule(p[:m]))
         start += n
-    return {"points": torch.cat(points), "batch": torch.cat(sample), "query": torch.cat(query),
-            "labels": torch.cat(labels), "size": len(counts)}
+    return Batch(points=torch.cat(points), batch=torch.cat(sample), query=torch.cat(query), labels=torch.cat(labels),
+                 surface=torch.zeros(len(counts), 1, 1), size=len(counts), ego=["static"] * len(counts),
+                 frame=[(0, b) for b in range(len(counts))])
 
 
 @pytest.mark.parametrize("name", MODELS)
@@ -93,15 +97,13 @@ def test_samples_do_not_see_each_other(name):
     model = MODELS[name]().eval()
     batch = make_batch([150, 200], [50, 60])
     other = make_batch([150, 260], [50, 70], seed=1)  # a different second sample
-    mixed = {
-        "points": torch.cat([batch["points"][:150], other["points"][150:]]),
-        "batch": other["batch"], "query": other["query"],
-        "labels": torch.cat([batch["labels"][:50], other["labels"][50:]]), "size": 2,
-    }
+    mixed = dataclasses.replace(other, points=torch.cat([batch.points[:150], other.points[150:]]),
+                                labels=torch.cat([batch.labels[:50], other.labels[50:]]))
     with torch.no_grad():
         a = model(batch).point_logits[:50]
         b = model(mixed).point_logits[:50]
-        alone = model({k: (v[:150] if k == "points" else v) for k, v in make_batch([150], [50]).items()}).point_logits
+        first = make_batch([150], [50])
+        alone = model(dataclasses.replace(first, points=first.points[:150])).point_logits
     torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
     torch.testing.assert_close(a, alone, rtol=1e-5, atol=1e-5)
 
@@ -120,7 +122,7 @@ def test_a_tiny_batch_overfits(name):
     model.eval()
     with torch.no_grad():
         pred = model(batch).point_logits.argmax(1)
-    assert (pred == batch["labels"]).float().mean() > 0.95
+    assert (pred == batch.labels).float().mean() > 0.95
 
 
 @pytest.mark.parametrize("name", MODELS)
@@ -178,9 +180,9 @@ def test_farthest_point_sampling_starts_at_slot_zero_and_spreads():
 
 def test_neighbour_rows_stay_in_their_sample():
     batch = make_batch([30, 3, 25], [5, 1, 5])
-    nbr, valid = neighbour_rows(batch["points"][:, :2], batch["batch"], 3, 16)
+    nbr, valid = neighbour_rows(batch.points[:, :2], batch.batch, 3, 16)
     assert nbr.shape == (58, 16)
-    same = batch["batch"][nbr] == batch["batch"][:, None]
+    same = batch.batch[nbr] == batch.batch[:, None]
     assert same[valid].all()
     assert valid.sum(1).tolist() == [16] * 30 + [3] * 3 + [16] * 25
     assert torch.equal(nbr[:, 0], torch.arange(58))  # nearest is the point itself
