@@ -38,6 +38,7 @@ from common import write_result  # noqa: E402
 from nlos.bench.config import load_bench_config  # noqa: E402
 from nlos.bench.localize import localized_frames  # noqa: E402
 from nlos.bench.runs import data_fingerprint  # noqa: E402
+from nlos.checkpoint import RunDir  # noqa: E402
 from nlos.datasets import open_dataset  # noqa: E402
 from nlos.labels import radar_poses  # noqa: E402
 from nlos.metrics import LocalizationScore, TrackScore, recall_lift  # noqa: E402
@@ -165,7 +166,7 @@ def main() -> None:
     splits = tuple(s for s in args.splits.split(",") if s)
     sequences = open_dataset(args.data, splits=splits)
     # the localization's identity: the data, the checkpoint, the splits and the localizer settings
-    key = hashlib.sha256(json.dumps([data_fingerprint(args.data), hashlib.sha256((args.run / "best.pt").read_bytes()).hexdigest(),
+    key = hashlib.sha256(json.dumps([data_fingerprint(args.data), hashlib.sha256(RunDir(args.run).best.read_bytes()).hexdigest(),
                                      splits, bench.gate, bench.min_points, to_dict(bench.tracer)]).encode()).hexdigest()
     frames = load_frames(args.frames, key) if args.frames else None
     if frames is None:

@@ -41,7 +41,7 @@ from nlos.bench.config import QUICK_BENCH  # noqa: E402
 from nlos.bench.localize import localize  # noqa: E402
 from nlos.tables import jsonable  # noqa: E402
 from nlos.bev import BevConfig  # noqa: E402
-from nlos.checkpoint import LAST, load_checkpoint  # noqa: E402
+from nlos.checkpoint import RunDir, load_checkpoint  # noqa: E402
 from nlos.datasets import Sequence, open_dataset  # noqa: E402
 from nlos.finetune import InitConfig  # noqa: E402
 from nlos.metrics import point_metrics  # noqa: E402
@@ -90,7 +90,7 @@ def model_config(epochs: int, seed: int) -> TrainConfig:
 def _final_model(run: Path, cfg: TrainConfig) -> torch.nn.Module:
     """The weights after a run's last epoch (``last.pt``), not the epoch its held-out scores chose."""
     model = cfg.build()
-    model.load_state_dict(load_checkpoint(run / LAST)["model"])
+    model.load_state_dict(load_checkpoint(RunDir(run).last)["model"])
     return model.eval()
 
 

@@ -10,16 +10,44 @@ with :class:`RunError`, never loaded unsafely.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["RunError", "RUN_FILES", "CHECKPOINT", "LAST", "claim_run", "save_checkpoint", "load_checkpoint"]
+__all__ = ["RunError", "RunDir", "claim_run", "save_checkpoint", "load_checkpoint"]
 
-CHECKPOINT = "best.pt"
-#: The resumable state after the last finished epoch.
-LAST = "last.pt"
-#: What a training run writes into its directory.
-RUN_FILES = ("config.json", "metrics.jsonl", CHECKPOINT, LAST)
+
+@dataclass(frozen=True)
+class RunDir:
+    """The files of one run directory (``path``): ``config`` (config.json, the training
+    configuration), ``metrics`` (metrics.jsonl, one line per epoch), ``best`` (best.pt, the best
+    epoch's model) and ``last`` (last.pt, the resumable state after the last finished epoch)."""
+
+    path: Path
+
+    def __init__(self, path: str | Path):
+        object.__setattr__(self, "path", Path(path))
+
+    @property
+    def config(self) -> Path:
+        return self.path / "config.json"
+
+    @property
+    def metrics(self) -> Path:
+        return self.path / "metrics.jsonl"
+
+    @property
+    def best(self) -> Path:
+        return self.path / "best.pt"
+
+    @property
+    def last(self) -> Path:
+        return self.path / "last.pt"
+
+    @property
+    def files(self) -> tuple[Path, ...]:
+        """Everything a training run writes here."""
+        return self.config, self.metrics, self.best, self.last
 
 
 class RunError(ValueError):
@@ -31,7 +59,7 @@ def claim_run(out: str | Path, force: bool = False) -> None:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise RunError(f"{out}: not a directory")
-    present = [name for name in RUN_FILES if (out / name).exists()]
+    present = [f.name for f in RunDir(out).files if f.exists()]
     if present and not force:
         raise RunError(f"{out}: already holds a run ({', '.join(present)}); use --resume {out} to continue it, "
                        "--force to replace it, or write to another --out")

@@ -23,7 +23,7 @@ from sim.dataset import DatasetError
 from sim.labels import LABEL_NAMES
 from sim.schema import ConfigError
 
-from .checkpoint import RunError
+from .checkpoint import RunDir, RunError
 from .finetune import PARTS
 
 __all__ = ["main", "build_parser", "MAX_REFLECTIONS"]
@@ -104,8 +104,8 @@ def _directory(text: str) -> Path:
 def _run_or_checkpoint(text: str) -> Path:
     path = Path(text)
     if path.is_dir():
-        if not (path / "best.pt").is_file():
-            raise argparse.ArgumentTypeError(f"{text}: no best.pt in it: not a run of nlos train")
+        if not RunDir(path).best.is_file():
+            raise argparse.ArgumentTypeError(f"{text}: no {RunDir(path).best.name} in it: not a run of nlos train")
         return path
     return _file(text)
 
@@ -387,7 +387,7 @@ def _with_init(args: argparse.Namespace, cfg):
 def _cmd_train(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from .checkpoint import LAST, claim_run
+    from .checkpoint import claim_run
     from .train import load_train_config, train
 
     run = args.out or args.resume
@@ -404,13 +404,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
         summary = train(_open(args), run, cfg, progress=lambda it, total, desc: tqdm(it, total=total, desc=desc, leave=False),
                         force=args.force, resume=bool(args.resume))
     except KeyboardInterrupt:
-        if not (Path(run) / LAST).exists():
+        if not RunDir(run).last.exists():
             raise _Interrupted(f"no epoch of {run} finished: nothing to resume") from None
         reader = f" --source-config {args.source_config}" if args.source_config else ""
-        raise _Interrupted(f"{Path(run) / LAST} holds the last finished epoch; continue with: nlos train --data {args.data}"
+        raise _Interrupted(f"{RunDir(run).last} holds the last finished epoch; continue with: nlos train --data {args.data}"
                            f"{reader} --resume {run}") from None
     held = summary["held_out"]["all"]
-    epochs = json.loads((Path(run) / "config.json").read_text())["epochs"]
+    epochs = json.loads(RunDir(run).config.read_text())["epochs"]
     print(f"{run}: best epoch {summary['best_epoch']} of {epochs}, {summary['scored_on']}: accuracy {held['accuracy']:.3f}, "
           f"macro-F1 {held['macro_f1']:.3f}, surface IoU {held.get('surface_iou', float('nan')):.3f}; "
           f"{summary['params']:,} parameters, {summary['macs_per_frame'] / 1e9:.2f} GMACs per frame, "

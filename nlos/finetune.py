@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 
 from sim.schema import FieldError, Schema, spec
 
-from .checkpoint import CHECKPOINT, RunError, load_checkpoint
+from .checkpoint import RunDir, RunError, load_checkpoint
 
 if TYPE_CHECKING:  # torch is loaded on first use: the command line reads PARTS without it
     import torch
@@ -101,7 +101,7 @@ def read_source(source: str | Path, sha256: str = "") -> Source:
 
     path = Path(source)
     if path.is_dir():
-        path = path / CHECKPOINT
+        path = RunDir(path).best
     ckpt = load_checkpoint(path)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     if sha256 and digest != sha256:

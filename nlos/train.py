@@ -29,7 +29,7 @@ from sim.labels import N_CLASSES
 from sim.schema import ConfigError, FieldError, Schema, from_dict, load_over, spec, to_dict
 
 from .bev import BevConfig
-from .checkpoint import CHECKPOINT, LAST, RunError, claim_run, load_checkpoint, save_checkpoint
+from .checkpoint import RunDir, RunError, claim_run, load_checkpoint, save_checkpoint
 from .data import Batch, DataConfig, FrameDataset, collate
 from .datasets import Sequence, open_dataset
 from .finetune import InitConfig, freeze, initialise, param_groups, read_source, train_mode
@@ -234,10 +234,11 @@ def _resumed(out: Path, cfg: TrainConfig | None) -> tuple[TrainConfig, dict]:
     Raises:
         RunError: nothing to resume, a finished run, or ``cfg`` not the run's (``init`` aside).
     """
-    path = out / LAST
+    run = RunDir(out)
+    path = run.last
     if not path.is_file():
-        why = ("it holds no run of nlos train" if not (out / "config.json").exists()
-               else "its run was written before runs could be resumed" if (out / CHECKPOINT).exists()
+        why = ("it holds no run of nlos train" if not run.config.exists()
+               else "its run was written before runs could be resumed" if run.best.exists()
                else "it was interrupted before its first epoch ended")
         raise RunError(f"{path}: nothing to resume ({why}); train with --out {out} (--force replaces what is there)")
     state = load_checkpoint(path, required=("model", "config", *_RESUME_FIELDS))
@@ -298,6 +299,7 @@ def train(
         summary: params, MACs per frame, seconds, best epoch and its held-out metrics.
     """
     out = Path(out)
+    run = RunDir(out)
     if resume:
         cfg, state = _resumed(out, cfg)
     else:
@@ -328,9 +330,9 @@ def train(
     if state is None:
         out.mkdir(parents=True, exist_ok=True)
         # a replaced run's checkpoints must not outlive it (--resume would continue the old state)
-        for name in (CHECKPOINT, LAST):
-            (out / name).unlink(missing_ok=True)
-        (out / "config.json").write_text(json.dumps(to_dict(cfg), indent=1) + "\n")
+        for old in (run.best, run.last):
+            old.unlink(missing_ok=True)
+        run.config.write_text(json.dumps(to_dict(cfg), indent=1) + "\n")
     weights = _class_weights(train_seqs) if cfg.class_weighting else None
     opt = torch.optim.AdamW(param_groups(model, loaded, cfg.lr, cfg.init.lr_scale), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps = cfg.epochs * math.ceil(len(train_set) / cfg.batch_size)
@@ -345,12 +347,12 @@ def train(
         _set_rng_state(state["rng"], gen)
         first, seconds, best = state["epoch"], state["seconds"], state["best"]
         # an epoch logged after the last resumable state is trained again
-        lines = (out / "metrics.jsonl").read_text().splitlines(keepends=True)[:first]
-        (out / "metrics.jsonl").write_text("".join(lines))
+        lines = run.metrics.read_text().splitlines(keepends=True)[:first]
+        run.metrics.write_text("".join(lines))
         log(f"resuming {out} after epoch {first} of {cfg.epochs} (best so far: epoch {best['epoch']}, "
             f"macro-F1 {best['score']:.3f})")
     t0 = time.perf_counter() - seconds
-    with open(out / "metrics.jsonl", "w" if state is None else "a") as log_file:
+    with open(run.metrics, "w" if state is None else "a") as log_file:
         for epoch in range(first, cfg.epochs):
             train_mode(model, cfg.init.freeze)
             sums: dict[str, float] = {}
@@ -374,9 +376,9 @@ def train(
                 f"{metrics['all']['accuracy']:.3f}, macro-F1 {score:.3f}, surface IoU {metrics['all'].get('surface_iou', float('nan')):.3f}")
             if score > best["score"]:
                 best = {"score": score, "epoch": epoch + 1, "metrics": metrics}
-                save_checkpoint(out / CHECKPOINT, {"model": model.state_dict(), "config": to_dict(cfg), "epoch": epoch + 1,
+                save_checkpoint(run.best, {"model": model.state_dict(), "config": to_dict(cfg), "epoch": epoch + 1,
                                                    "metrics": _jsonable(metrics), "scored_on": scored_on})
-            save_checkpoint(out / LAST, {"model": model.state_dict(), "config": to_dict(cfg), "epoch": epoch + 1,
+            save_checkpoint(run.last, {"model": model.state_dict(), "config": to_dict(cfg), "epoch": epoch + 1,
                                          "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "rng": _rng_state(gen),
                                          "best": best, "loaded": list(loaded), "data": data_id,
                                          "seconds": time.perf_counter() - t0})
@@ -391,7 +393,7 @@ def load_run(run: str | Path) -> tuple[torch.nn.Module, TrainConfig, dict]:
         RunError: no checkpoint, one that cannot be read safely, or one whose configuration or
             weights do not fit this version's model.
     """
-    path = Path(run) / CHECKPOINT
+    path = RunDir(run).best
     ckpt = load_checkpoint(path)
     try:
         cfg = from_dict(TrainConfig, ckpt["config"], source=f"{path} (its config)")

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from .actors import EgoSpec, PedestrianSpec
-from .conflict import CROSSING_KINDS, PROTOCOL, TURN_SPEED_RANGE, Conflict, ConflictConfig, bumper_crossing, contact_time, walk_time
+from .conflict import PROTOCOL, TURN_SPEED_RANGE, Conflict, ConflictConfig, bumper_crossing, contact_time, walk_time
 from .freespace import FreeSpace, Unplaceable
 from .geometry import left_normal
 from .jitter import jitter_scene

@@ -14,7 +14,7 @@ import torch
 
 from sim.schema import to_dict
 
-from ..checkpoint import CHECKPOINT, RunError, load_checkpoint
+from ..checkpoint import RunDir, RunError, load_checkpoint
 from ..data import FrameDataset, collate
 from ..datasets import Sequence
 from ..models import count_parameters, macs_per_frame
@@ -39,16 +39,16 @@ def finished(run: Path, cfg: TrainConfig, data: str) -> bool:
     """Whether ``run`` holds a completed training of exactly this configuration on this data
     (``data``: the fingerprint the bench wrote beside the run)."""
     try:
-        same = json.loads((run / "config.json").read_text()) == json.loads(json.dumps(to_dict(cfg)))
+        same = json.loads(RunDir(run).config.read_text()) == json.loads(json.dumps(to_dict(cfg)))
         same = same and (run / "data.txt").read_text() == data
-        epochs = sum(1 for line in (run / "metrics.jsonl").read_text().splitlines() if line.strip())
+        epochs = sum(1 for line in RunDir(run).metrics.read_text().splitlines() if line.strip())
     except (OSError, ValueError):
         return False
-    if not (same and epochs == cfg.epochs and (run / CHECKPOINT).exists()):
+    if not (same and epochs == cfg.epochs and RunDir(run).best.exists()):
         return False
     # the checkpoint itself must come from this configuration (a retraining may have died early)
     try:
-        saved = load_checkpoint(run / CHECKPOINT, required=("config",))["config"]
+        saved = load_checkpoint(RunDir(run).best, required=("config",))["config"]
     except RunError:
         return False
     return json.loads(json.dumps(saved)) == json.loads(json.dumps(to_dict(cfg)))

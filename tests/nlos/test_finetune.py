@@ -11,7 +11,7 @@ import tomllib
 import pytest
 import torch
 
-from nlos.checkpoint import LAST, RunError, load_checkpoint
+from nlos.checkpoint import RunDir, RunError, load_checkpoint
 from nlos.finetune import InitConfig, initialise, param_groups, read_source
 from nlos.train import QUICK, TrainConfig, load_train_config, train
 from sim.generate import load_generation_config
@@ -104,7 +104,7 @@ def test_frozen_radar_encoder_is_unchanged_by_training_and_the_run_records_its_s
                         "freeze": ["radar_encoder"], "lr_scale": 0.5}
     assert "radar_encoder frozen" in "\n".join(logs)
     # every loaded trainable layer learns at half the rate: one group of loaded layers, none fresh
-    groups = load_checkpoint(tmp_path / "tuned" / LAST, required=("optimizer",))["optimizer"]["param_groups"]
+    groups = load_checkpoint(RunDir(tmp_path / "tuned").last, required=("optimizer",))["optimizer"]["param_groups"]
     assert [g["max_lr"] for g in groups] == [cfg.lr * 0.5]
 
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from nlos.checkpoint import LAST, RunError, load_checkpoint
+from nlos.checkpoint import RunDir, RunError, load_checkpoint
 from nlos.cli import main
 from nlos.datasets import open_dataset
 from nlos.train import TrainConfig, train
@@ -69,7 +69,7 @@ def _same_state(a, b) -> None:
 def test_a_resumed_run_ends_as_the_uninterrupted_one(runs, tiny_dataset, tmp_path):
     cut = tmp_path / "cut"
     shutil.copytree(runs / "cut", cut)
-    assert load_checkpoint(cut / LAST, required=("epoch",))["epoch"] == 1 and len(_epochs(cut)) == 1
+    assert load_checkpoint(RunDir(cut).last, required=("epoch",))["epoch"] == 1 and len(_epochs(cut)) == 1
     # another process would start from other random states
     torch.manual_seed(12345)
     np.random.seed(7)
@@ -79,7 +79,7 @@ def test_a_resumed_run_ends_as_the_uninterrupted_one(runs, tiny_dataset, tmp_pat
     whole = runs / "whole"
     assert _epochs(cut) == _epochs(whole) and len(_epochs(cut)) == 2
     assert (cut / "best.pt").read_bytes() == (whole / "best.pt").read_bytes()
-    last, ref = (load_checkpoint(r / LAST, required=("optimizer",)) for r in (cut, whole))
+    last, ref = (load_checkpoint(RunDir(r).last, required=("optimizer",)) for r in (cut, whole))
     _same_state(last["model"], ref["model"])
     _same_state(last["optimizer"]["state"], ref["optimizer"]["state"])
     assert last["scheduler"] == ref["scheduler"] and last["epoch"] == 2
@@ -104,7 +104,7 @@ def test_ctrl_c_says_how_to_resume(tiny_dataset, tmp_path, cfg, capsys, monkeypa
                     "point_hidden = 16\nimage_channels = 8\ndepth_bins = 8\nheads = 2\nattention_layers = 1\n")
     assert main(["train", "--data", str(tiny_dataset), "--out", str(tmp_path / "r"), "--config", str(toml)]) == 130
     err = capsys.readouterr().err
-    assert f"{tmp_path / 'r' / LAST} holds the last finished epoch" in err and f"--resume {tmp_path / 'r'}" in err
+    assert f"{RunDir(tmp_path / 'r').last} holds the last finished epoch" in err and f"--resume {tmp_path / 'r'}" in err
 
 
 def test_what_cannot_be_resumed_is_refused(runs, tiny_dataset, cfg):
@@ -131,6 +131,6 @@ def test_a_replaced_run_leaves_no_older_state_to_resume(runs, tiny_dataset, tmp_
 
     with pytest.raises(KeyboardInterrupt):
         train(tiny_dataset, run, cfg, progress=stop_at_once, log=_quiet, force=True)
-    assert not (run / LAST).exists() and not (run / "best.pt").exists()
+    assert not RunDir(run).last.exists() and not RunDir(run).best.exists()
     with pytest.raises(RunError, match="nothing to resume \\(it was interrupted before its first epoch ended\\)"):
         train(tiny_dataset, run, None, resume=True)
