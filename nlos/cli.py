@@ -360,7 +360,7 @@ def _cmd_stats(args: argparse.Namespace) -> int:
                       for e in ("static", "dynamic"))
             print(f"{name:<34}{g['scenarios']:>10}{g['frames']:>8}{g['points_per_frame']:>14.1f}{cs:>16}{cd:>17}")
     if report["nlos_window"]:
-        print(f"\nphysical NLOS lead of the hidden pedestrians (s: from the first NLOS observation to the first line of sight)")
+        print("\nphysical NLOS lead of the hidden pedestrians (s: from the first NLOS observation to the first line of sight)")
         print(f"{'family @ ego speed':<30}{'scenarios':>10}{'pedestrians':>12}{'NLOS frames':>12}{'median':>8}{'p10':>7}{'p90':>7}"
               f"{'never observed':>16}")
         def num(v):
