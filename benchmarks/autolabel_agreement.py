@@ -32,7 +32,7 @@ from nlos.metrics import confusion, point_metrics  # noqa: E402
 from sim.generate import GenerationConfig, generate  # noqa: E402
 from sim.labels import LABEL_NAMES, N_CLASSES  # noqa: E402
 from sim.plan import split_plan  # noqa: E402
-from sim.scene import load_scenes  # noqa: E402
+from sim.meshing import load_scenes  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 
 

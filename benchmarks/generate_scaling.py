@@ -26,7 +26,7 @@ from common import write_result  # noqa: E402
 from sim.generate import GenerationConfig, RayCluster, Summary, generate  # noqa: E402
 from sim.plan import split_plan  # noqa: E402
 from sim.sampler import SamplerConfig  # noqa: E402
-from sim.scene import load_scenes  # noqa: E402
+from sim.meshing import load_scenes  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 
 

@@ -37,7 +37,7 @@ from sim.radar import RADAR_PRESETS, radar_preset  # noqa: E402
 from sim.plan import PlannedScenario  # noqa: E402
 from sim.sampler import SamplerConfig  # noqa: E402
 from sim.scenario import ScenarioError  # noqa: E402
-from sim.scene import load_scenes  # noqa: E402
+from sim.meshing import load_scenes  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 from sim.simulator import SimulationConfig, Simulator  # noqa: E402
 from sim.window import lead_summary, measure_window, sight, window_limit  # noqa: E402

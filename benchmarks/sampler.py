@@ -22,7 +22,7 @@ from common import write_result  # noqa: E402
 from sim.families import BUILTIN_FAMILIES, builtin_family, sample_member  # noqa: E402
 from sim.sampler import SamplerConfig, sample_scenario  # noqa: E402
 from sim.scenario import ScenarioError  # noqa: E402
-from sim.scene import load_scenes  # noqa: E402
+from sim.meshing import load_scenes  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 
 

@@ -36,9 +36,10 @@ from common import RESULTS, ROOT, write_result  # noqa: E402
 
 from sim.actors import body_mesh  # noqa: E402
 from sim.camera import Appearance, Camera, CameraConfig, Lighting  # noqa: E402
-from sim.raytrace import Occluder  # noqa: E402
+from sim.occluder import Occluder  # noqa: E402
 from sim.sampler import demo_scenario  # noqa: E402
-from sim.scene import ObjectSpec, SceneSpec, load_scene  # noqa: E402
+from sim.scene import ObjectSpec, SceneSpec  # noqa: E402
+from sim.meshing import load_scene  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 from sim.simulator import SimulationConfig, Simulator  # noqa: E402
 
@@ -47,7 +48,7 @@ BOX_KINDS = ((4.3, 1.8, 1.5, 0.25), (5.2, 2.0, 2.4, 0.1), (0.25, 0.25, 1.0, 0.4)
 
 #: The `nlos paths` query on the simulator's side, as a separate process.
 PATHS_QUERY = (
-    "import numpy as np; from sim.scene import load_scene; from sim.raytrace import Tracer; "
+    "import numpy as np; from sim.meshing import load_scene; from sim.raytrace import Tracer; "
     "t = Tracer(load_scene('scenes/b1.toml')); "
     "p = t.specular_paths(np.array([-6.0, -1.0, 0.6]), np.array([[3.0, 10.0, 0.6]]), 2); print(len(p))"
 )

@@ -26,7 +26,7 @@ from nlos.metrics import confusion, point_metrics  # noqa: E402
 from nlos.train import HELD_OUT, QUICK, TRAIN_SPLITS, evaluate_model, load_run, train  # noqa: E402
 from sim.generate import GenerationConfig, generate  # noqa: E402
 from sim.plan import split_plan  # noqa: E402
-from sim.scene import load_scenes  # noqa: E402
+from sim.meshing import load_scenes  # noqa: E402
 from sim.schema import to_dict  # noqa: E402
 
 

@@ -49,7 +49,7 @@ from nlos.train import HELD_OUT, QUICK, TRAIN_SPLITS, TrainConfig, load_run, tra
 from sim.families import FAMILIES, FamilySpec, builtin_family, load_family  # noqa: E402
 from sim.generate import GenerationConfig, generate  # noqa: E402
 from sim.plan import split_plan  # noqa: E402
-from sim.scene import load_scenes  # noqa: E402
+from sim.meshing import load_scenes  # noqa: E402
 from sim.schema import from_dict, to_dict  # noqa: E402
 
 #: Fractions of the target's training scenarios of the learning curves.

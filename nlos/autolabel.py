@@ -23,7 +23,8 @@ import numpy as np
 
 from sim.geometry import crosses_any, first_crossing, mirror, to_local
 from sim.raytrace import Tracer
-from sim.scene import SceneSpec, WallSpec, build_scene
+from sim.scene import SceneSpec, WallSpec
+from sim.meshing import build_scene
 from sim.schema import Schema, spec
 
 from .datasets.base import Sequence

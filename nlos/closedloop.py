@@ -53,7 +53,7 @@ from sim.provenance import git_commit, versions
 from sim.route import Route, SpeedProfile, Trajectory
 from sim.sampler import SamplerConfig
 from sim.scenario import ScenarioSpec
-from sim.schema import ConfigError, FieldError, Schema, spec, to_dict
+from sim.schema import ConfigError, Schema, spec, to_dict
 
 from .tables import jsonable, write_table
 from .data import Sample, accumulate, camera_rays, make_sample
@@ -81,10 +81,11 @@ class ClosedLoopConfig(Schema):
     and ``min_points`` of the tracking scores (as the benchmark's); the tracker, the tracer, and the
     environment (by default every hidden pedestrian crosses the junction: a conflict with the ego)."""
 
-    speeds_kmh: tuple[float, ...] = spec((10.0, 20.0, 30.0, 40.0, 50.0), min=1.0, max=130.0, min_length=1)
-    scenarios: int = spec(4, min=1, max=100_000)
-    seed: int = spec(0, min=0)
-    policies: tuple[str, ...] = spec(POLICIES, min_length=1)
+    speeds_kmh: tuple[float, ...] = spec((10.0, 20.0, 30.0, 40.0, 50.0), min=1.0, max=130.0, min_length=1, unit="km/h",
+                                         doc="ego speeds")
+    scenarios: int = spec(4, min=1, max=100_000, doc="scenarios per speed")
+    seed: int = spec(0, min=0, doc="seed of the scenarios, the same for every policy")
+    policies: tuple[str, ...] = spec(POLICIES, min_length=1, items=POLICIES, doc="the policies to run")
     warning_ttc: float = spec(3.0, gt=0.0, max=30.0)
     brake_margin: float = spec(0.6, min=0.0, max=10.0)
     horizon: float = spec(5.0, gt=0.0, max=30.0)
@@ -95,11 +96,6 @@ class ClosedLoopConfig(Schema):
     tracker: TrackerConfig = spec(factory=TrackerConfig)
     tracer: TracerConfig = spec(factory=TracerConfig)
     env: EnvConfig = spec(factory=lambda: EnvConfig(sampler=SamplerConfig(crossing_share=1.0)))
-
-    def _check(self) -> None:
-        unknown = [p for p in self.policies if p not in POLICIES]
-        if unknown:
-            raise FieldError("policies", f"unknown policy {unknown[0]!r}; expected some of {', '.join(POLICIES)}")
 
 
 class Odometer:

@@ -53,13 +53,10 @@ class InitConfig(Schema):
 
     source: str = ""
     sha256: str = ""
-    freeze: tuple[str, ...] = ()
+    freeze: tuple[str, ...] = spec((), items=tuple(PARTS))
     lr_scale: float = spec(1.0, gt=0.0, max=100.0)
 
     def _check(self) -> None:
-        for i, part in enumerate(self.freeze):
-            if part not in PARTS:
-                raise FieldError(f"freeze[{i}]", f"expected one of {', '.join(map(repr, PARTS))}, got {part!r}")
         if len(set(self.freeze)) != len(self.freeze):
             raise FieldError("freeze", f"a part is named twice: {list(self.freeze)}")
         if self.sha256 and (len(self.sha256) != 64 or any(c not in "0123456789abcdef" for c in self.sha256)):

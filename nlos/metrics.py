@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from sim.labels import LABEL_NAMES
+
 __all__ = ["supported", "confusion", "point_metrics", "surface_metrics", "match", "gated_assignment", "ratio_interval", "macro_f1_interval",
-           "LocalizationScore", "reflector_errors", "EarlyDetection", "TrackScore", "recall_lift"]
+           "LocalizationScore", "reflector_errors", "EarlyDetection", "TrackScore", "recall_lift", "report_text"]
 
 #: Bootstrap resamples of the confidence intervals, and their seed (intervals are reproducible).
 BOOTSTRAP_RESAMPLES = 2000
@@ -365,3 +367,21 @@ def recall_lift(frame: dict, tracked: dict, kind: str = "nlos") -> dict:
         "false_positives_per_frame_frame": frame["false_positives_per_frame"],
         "false_positives_per_frame_tracked": tracked["false_positives_per_frame"],
     }
+
+
+def report_text(report: dict) -> str:
+    """A point-classification report (:func:`nlos.train.evaluate_model`) as text: per ego
+    condition the overall scores and each class's precision, recall, F1 and support."""
+    lines = []
+    for ego in ("static", "dynamic"):
+        r = report.get(ego)
+        if r is None:
+            continue
+        lines.append(f"ego-{ego}: {r['points']} points, accuracy {r['accuracy']:.3f}, macro-F1 {r['macro_f1']:.3f}, "
+                     f"surface IoU {r.get('surface_iou', float('nan')):.3f}, Dice {r.get('surface_dice', float('nan')):.3f}, "
+                     f"MAE {r.get('surface_mae', float('nan')):.3f}")
+        lines.append(f"  {'class':<20}{'precision':>10}{'recall':>10}{'F1':>8}{'support':>9}")
+        for c, name in enumerate(LABEL_NAMES):
+            pc = r["per_class"][str(c)]
+            lines.append(f"  {name:<20}{pc['precision']:>10.3f}{pc['recall']:>10.3f}{pc['f1']:>8.3f}{pc['support']:>9d}")
+    return "\n".join(lines)

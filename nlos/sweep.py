@@ -63,8 +63,8 @@ class SweepConfig(Growth):
     ego-dynamic, or all of ``ego``); ``bench``: how frames are localized and scored (gate,
     ``min_points``, tracer and baselines)."""
 
-    seed: int = spec(0, min=0)
-    workers: int = spec(1, min=1, max=256)
+    seed: int = spec(0, min=0, doc="seed of the scenarios, the same at every value")
+    workers: int = spec(1, min=1, max=256, doc="worker processes for the generation")
     ego: str = spec("both", choices=("both", "static", "dynamic"))
     generation: GenerationConfig = spec(factory=GenerationConfig)
     bench: BenchConfig = spec(factory=lambda: BenchConfig(figure_frames=0))

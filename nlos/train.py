@@ -38,7 +38,7 @@ from .models import (ARCHITECTURES, CAMERA_STRIDE, ModelConfig, Outputs, PointNe
                      macs_per_frame)
 
 __all__ = ["TrainConfig", "QUICK", "load_train_config", "train", "load_run", "predict", "evaluate_model", "ablation_configs",
-           "TRAIN_SPLITS", "HELD_OUT"]
+           "TRAIN_SPLITS", "HELD_OUT", "summary_text", "ablation_text"]
 
 #: Splits of the paper's protocol: the model trains on ``train`` and is scored on the rest
 #: (``test`` is the Radar Ghost Dataset's name for its evaluation split).
@@ -271,6 +271,66 @@ def _start(model: torch.nn.Module, cfg: TrainConfig, state: dict | None, log) ->
     return dataclasses.replace(cfg, init=dataclasses.replace(cfg.init, sha256=source.sha256)), loaded
 
 
+@dataclass
+class _Loop:
+    """What the epochs step: the optimizer, its one-cycle schedule and the shuffling loader with
+    its generator (whose state a resumed run restores)."""
+
+    opt: torch.optim.Optimizer
+    sched: torch.optim.lr_scheduler.LRScheduler
+    gen: torch.Generator
+    loader: DataLoader
+
+    def restore(self, state: dict) -> None:
+        self.opt.load_state_dict(state["optimizer"])
+        self.sched.load_state_dict(state["scheduler"])
+        _set_rng_state(state["rng"], self.gen)
+
+
+def _loop(model: torch.nn.Module, cfg: TrainConfig, loaded: tuple[str, ...], train_set: FrameDataset) -> _Loop:
+    opt = torch.optim.AdamW(param_groups(model, loaded, cfg.lr, cfg.init.lr_scale), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps = cfg.epochs * math.ceil(len(train_set) / cfg.batch_size)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=[g["lr"] for g in opt.param_groups], total_steps=steps, pct_start=0.15)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    loader = DataLoader(train_set, batch_size=cfg.batch_size, shuffle=True, collate_fn=collate, generator=gen, drop_last=False)
+    return _Loop(opt, sched, gen, loader)
+
+
+def _train_epoch(model: torch.nn.Module, loop: _Loop, batches: Iterable[Batch], cfg: TrainConfig,
+                 weights: torch.Tensor | None) -> dict[str, float]:
+    """One pass over the training batches; the mean of each loss term."""
+    train_mode(model, cfg.init.freeze)
+    sums: dict[str, float] = {}
+    n = 0
+    for batch in batches:
+        terms = losses(model(batch), batch, cfg, weights)
+        loop.opt.zero_grad()
+        terms["total"].backward()
+        loop.opt.step()
+        loop.sched.step()
+        for k, v in terms.items():
+            sums[k] = sums.get(k, 0.0) + float(v.detach())
+        n += 1
+    return {k: v / max(n, 1) for k, v in sums.items()}
+
+
+def _splits(data: str | Path | list[Sequence]) -> tuple[list[Sequence], list[Sequence]]:
+    """The training and the held-out sequences of the data."""
+    sequences = open_dataset(data) if not isinstance(data, list) else data
+    train_seqs = [s for s in sequences if s.split in TRAIN_SPLITS]
+    if not train_seqs:
+        raise DatasetError(f"{data}: no sequences in the training split {TRAIN_SPLITS}")
+    return train_seqs, [s for s in sequences if s.split in HELD_OUT]
+
+
+def _new_run(run: RunDir, cfg: TrainConfig) -> None:
+    run.path.mkdir(parents=True, exist_ok=True)
+    # a replaced run's checkpoints must not outlive it (--resume would continue the old state)
+    for old in (run.best, run.last):
+        old.unlink(missing_ok=True)
+    run.config.write_text(json.dumps(to_dict(cfg), indent=1) + "\n")
+
+
 def train(
     data: str | Path | list[Sequence],
     out: str | Path,
@@ -310,11 +370,7 @@ def train(
     cfg, loaded = _start(model, cfg, state, log)
     n_params = count_parameters(model)
     freeze(model, cfg.init.freeze, loaded)
-    sequences = open_dataset(data) if not isinstance(data, list) else data
-    train_seqs = [s for s in sequences if s.split in TRAIN_SPLITS]
-    held_seqs = [s for s in sequences if s.split in HELD_OUT]
-    if not train_seqs:
-        raise DatasetError(f"{data}: no sequences in the training split {TRAIN_SPLITS}")
+    train_seqs, held_seqs = _splits(data)
     data_id = _data_identity(train_seqs + held_seqs)
     if state is not None and state["data"] != data_id:
         raise RunError(f"{out}: was trained on other data (scenario names, splits or sizes differ); resume it on its own --data")
@@ -328,23 +384,13 @@ def train(
     if not held_seqs:
         log(f"no held-out split ({', '.join(HELD_OUT)}) in the data: every score below is on the training frames")
     if state is None:
-        out.mkdir(parents=True, exist_ok=True)
-        # a replaced run's checkpoints must not outlive it (--resume would continue the old state)
-        for old in (run.best, run.last):
-            old.unlink(missing_ok=True)
-        run.config.write_text(json.dumps(to_dict(cfg), indent=1) + "\n")
+        _new_run(run, cfg)
     weights = _class_weights(train_seqs) if cfg.class_weighting else None
-    opt = torch.optim.AdamW(param_groups(model, loaded, cfg.lr, cfg.init.lr_scale), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    steps = cfg.epochs * math.ceil(len(train_set) / cfg.batch_size)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=[g["lr"] for g in opt.param_groups], total_steps=steps, pct_start=0.15)
-    gen = torch.Generator().manual_seed(cfg.seed)
-    loader = DataLoader(train_set, batch_size=cfg.batch_size, shuffle=True, collate_fn=collate, generator=gen, drop_last=False)
+    loop = _loop(model, cfg, loaded, train_set)
     wrap = progress or (lambda it, total, desc: it)
     first, seconds, best = 0, 0.0, {"score": -1.0, "epoch": -1, "metrics": None}
     if state is not None:
-        opt.load_state_dict(state["optimizer"])
-        sched.load_state_dict(state["scheduler"])
-        _set_rng_state(state["rng"], gen)
+        loop.restore(state)
         first, seconds, best = state["epoch"], state["seconds"], state["best"]
         # an epoch logged after the last resumable state is trained again
         lines = run.metrics.read_text().splitlines(keepends=True)[:first]
@@ -354,36 +400,35 @@ def train(
     t0 = time.perf_counter() - seconds
     with open(run.metrics, "w" if state is None else "a") as log_file:
         for epoch in range(first, cfg.epochs):
-            train_mode(model, cfg.init.freeze)
-            sums: dict[str, float] = {}
-            n = 0
-            for batch in wrap(loader, total=len(loader), desc=f"epoch {epoch + 1}/{cfg.epochs}"):
-                terms = losses(model(batch), batch, cfg, weights)
-                opt.zero_grad()
-                terms["total"].backward()
-                opt.step()
-                sched.step()
-                for k, v in terms.items():
-                    sums[k] = sums.get(k, 0.0) + float(v.detach())
-                n += 1
+            loss = _train_epoch(model, loop, wrap(loop.loader, total=len(loop.loader), desc=f"epoch {epoch + 1}/{cfg.epochs}"),
+                                cfg, weights)
             metrics = evaluate_model(model, held_set, cfg.batch_size, cfg.eval_frame_stride)
             score = metrics["all"]["macro_f1"]
-            record = {"epoch": epoch + 1, "seconds": time.perf_counter() - t0,
-                      "loss": {k: v / max(n, 1) for k, v in sums.items()}, "held_out": metrics, "scored_on": scored_on}
+            record = {"epoch": epoch + 1, "seconds": time.perf_counter() - t0, "loss": loss, "held_out": metrics,
+                      "scored_on": scored_on}
             log_file.write(json.dumps(_jsonable(record)) + "\n")
             log_file.flush()
-            log(f"epoch {epoch + 1}: loss {record['loss']['total']:.3f}, {scored_on.removesuffix(' frames')} accuracy "
+            log(f"epoch {epoch + 1}: loss {loss['total']:.3f}, {scored_on.removesuffix(' frames')} accuracy "
                 f"{metrics['all']['accuracy']:.3f}, macro-F1 {score:.3f}, surface IoU {metrics['all'].get('surface_iou', float('nan')):.3f}")
             if score > best["score"]:
                 best = {"score": score, "epoch": epoch + 1, "metrics": metrics}
                 save_checkpoint(run.best, {"model": model.state_dict(), "config": to_dict(cfg), "epoch": epoch + 1,
-                                                   "metrics": _jsonable(metrics), "scored_on": scored_on})
+                                           "metrics": _jsonable(metrics), "scored_on": scored_on})
             save_checkpoint(run.last, {"model": model.state_dict(), "config": to_dict(cfg), "epoch": epoch + 1,
-                                         "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "rng": _rng_state(gen),
-                                         "best": best, "loaded": list(loaded), "data": data_id,
-                                         "seconds": time.perf_counter() - t0})
+                                       "optimizer": loop.opt.state_dict(), "scheduler": loop.sched.state_dict(),
+                                       "rng": _rng_state(loop.gen), "best": best, "loaded": list(loaded), "data": data_id,
+                                       "seconds": time.perf_counter() - t0})
     return {"params": n_params, "macs_per_frame": int(macs), "train_seconds": time.perf_counter() - t0,
             "best_epoch": best["epoch"], "held_out": best["metrics"], "scored_on": scored_on}
+
+
+def summary_text(run: str | Path, summary: dict, epochs: int) -> str:
+    """One line on a finished run: its best epoch and held-out scores, size and time."""
+    held = summary["held_out"]["all"]
+    return (f"{run}: best epoch {summary['best_epoch']} of {epochs}, {summary['scored_on']}: accuracy {held['accuracy']:.3f}, "
+            f"macro-F1 {held['macro_f1']:.3f}, surface IoU {held.get('surface_iou', float('nan')):.3f}; "
+            f"{summary['params']:,} parameters, {summary['macs_per_frame'] / 1e9:.2f} GMACs per frame, "
+            f"{summary['train_seconds']:.0f} s")
 
 
 def load_run(run: str | Path) -> tuple[torch.nn.Module, TrainConfig, dict]:
@@ -425,3 +470,16 @@ def ablation_configs(base: TrainConfig, which: Iterable[str]) -> dict[str, Train
         else:
             raise ValueError(f"unknown ablation group {group!r}; expected 'table4' or 'table6'")
     return variants
+
+
+def ablation_text(rows: dict[str, dict]) -> str:
+    """The variants' held-out scores (``rows``: variant -> the summary's ``held_out``) as a table."""
+    lines = [f"{'variant':<14}{'ego':<9}{'acc':>7}{'macro-F1':>10}{'IoU':>7}{'Dice':>7}{'MAE':>7}"]
+    for name, held in rows.items():
+        for ego in ("static", "dynamic"):
+            r = held.get(ego)
+            if r:
+                lines.append(f"{name:<14}{ego:<9}{r['accuracy']:>7.3f}{r['macro_f1']:>10.3f}"
+                             f"{r.get('surface_iou', float('nan')):>7.3f}{r.get('surface_dice', float('nan')):>7.3f}"
+                             f"{r.get('surface_mae', float('nan')):>7.3f}")
+    return "\n".join(lines)

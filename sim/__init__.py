@@ -34,10 +34,10 @@ __version__ = "0.1.0"
 
 #: Public names and the module that defines each.
 _EXPORTS = {
-    "load_scene": "sim.scene", "build_scene": "sim.scene", "builtin_scene": "sim.scene", "load_scenes": "sim.scene",
+    "load_scene": "sim.meshing", "build_scene": "sim.meshing", "builtin_scene": "sim.scene", "load_scenes": "sim.meshing",
     "SceneSpec": "sim.scene", "Scene": "sim.scene",
     "Tracer": "sim.raytrace", "Returns": "sim.raytrace",
-    "RadarConfig": "sim.radar", "Detections": "sim.radar",
+    "RadarConfig": "sim.radar", "Detections": "sim.detection",
     "Simulator": "sim.simulator", "SimulationConfig": "sim.simulator", "RadarFrame": "sim.simulator",
     "ScenarioSpec": "sim.scenario", "SamplerConfig": "sim.sampler", "sample_scenario": "sim.sampler",
     "demo_scenario": "sim.sampler", "split_plan": "sim.plan",

@@ -149,67 +149,12 @@ class Pedestrian:
         """Pose and velocity of every part at time ``t`` (s)."""
         t = float(t)
         pos, heading, vel, yaw_rate = self.trajectory.state(np.array(t))
-        pos, heading, vel, yaw_rate = pos, float(heading), vel, float(yaw_rate)
+        heading, yaw_rate = float(heading), float(yaw_rate)
         phi, dphi = (float(x) for x in self.phase(np.array(t)))
         env, denv = self.envelope(t)
         base = min(1.0, self.spec.speed / 1.4) ** 0.5
-        amp, damp = base * env, base * denv
-
-        def osc(a, p, offset=0.0, k=1):
-            """``a amp sin(k p + offset)`` and its time derivative."""
-            x = k * p + offset
-            return a * amp * math.sin(x), a * (damp * math.sin(x) + amp * math.cos(x) * k * dphi)
-
-        # joint angles from the vertical (forward positive) and their rates
-        ang, dang = {}, {}
-        for side, off in (("l", 0.0), ("r", np.pi)):
-            p = phi + off
-            ang[f"hip_{side}"], dang[f"hip_{side}"] = osc(0.38, p)
-            knee_s, dknee_s = osc(0.325, p, 1.2)
-            knee, dknee = 0.325 * amp + knee_s, 0.325 * damp + dknee_s
-            ang[f"shin_{side}"] = ang[f"hip_{side}"] - knee
-            dang[f"shin_{side}"] = dang[f"hip_{side}"] - dknee
-            ang[f"sh_{side}"], dang[f"sh_{side}"] = osc(-0.32, p)
-            ang[f"fore_{side}"] = 1.3 * ang[f"sh_{side}"] - 0.35 * (0.5 + amp)
-            dang[f"fore_{side}"] = 1.3 * dang[f"sh_{side}"] - 0.35 * damp
-        bob, dbob = osc(0.02, phi, np.pi / 2, k=2)
-
-        def link(j, dj, length, a, da):
-            """Centre, distal end and their velocities of a link hanging from joint j."""
-            u = np.array([math.sin(a), 0.0, -math.cos(a)])
-            du = np.array([math.cos(a), 0.0, math.sin(a)]) * da
-            return j + 0.5 * length * u, dj + 0.5 * length * du, j + length * u, dj + length * du, u, du
-
-        hip_z = self.hip_height + bob
-        dz = np.array([0.0, 0.0, dbob])
-        centres, vels, axes, axis_rates = [], [], [], []
-        torso_c = np.array([0.0, 0.0, hip_z + self.torso / 2])
-        centres += [torso_c, np.array([0.0, 0.0, hip_z + self.torso + 0.03 * self.spec.height + self.head_radius])]
-        vels += [dz, dz]
-        axes += [np.array([0.0, 0.0, -1.0])] * 2
-        axis_rates += [np.zeros(3)] * 2
-        shoulders = {s: np.array([0.0, y, hip_z + self.torso]) for s, y in (("l", self.shoulder_half_width), ("r", -self.shoulder_half_width))}
-        hips = {s: np.array([0.0, y, hip_z]) for s, y in (("l", self.hip_half_width), ("r", -self.hip_half_width))}
-        elbows = {}
-        for s in ("l", "r"):
-            c, dc, e, de, u, du = link(shoulders[s], dz, self.upper_arm, ang[f"sh_{s}"], dang[f"sh_{s}"])
-            centres.append(c), vels.append(dc), axes.append(u), axis_rates.append(du)
-            elbows[s] = (e, de)
-        for s in ("l", "r"):
-            c, dc, _, _, u, du = link(*elbows[s], self.forearm, ang[f"fore_{s}"], dang[f"fore_{s}"])
-            centres.append(c), vels.append(dc), axes.append(u), axis_rates.append(du)
-        knees = {}
-        for s in ("l", "r"):
-            c, dc, e, de, u, du = link(hips[s], dz, self.thigh, ang[f"hip_{s}"], dang[f"hip_{s}"])
-            centres.append(c), vels.append(dc), axes.append(u), axis_rates.append(du)
-            knees[s] = (e, de)
-        for s in ("l", "r"):
-            c, dc, _, _, u, du = link(*knees[s], self.shin, ang[f"shin_{s}"], dang[f"shin_{s}"])
-            centres.append(c), vels.append(dc), axes.append(u), axis_rates.append(du)
-
-        body_c = np.array(centres)
-        body_v = np.array(vels)
-        body_u = np.array(axes)
+        ang, dang, bob, dbob = _gait_angles(phi, dphi, base * env, base * denv)
+        body_c, body_v, body_u, body_du = self._parts(ang, dang, bob, dbob)
         c, s = math.cos(heading), math.sin(heading)
         rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         world_c = body_c @ rot.T + np.array([pos[0], pos[1], 0.0])
@@ -218,7 +163,7 @@ class Pedestrian:
         world_v = body_v @ rot.T + np.array([vel[0], vel[1], 0.0]) + spin
         world_u = body_u @ rot.T
         axis_spin = yaw_rate * np.column_stack([-world_u[:, 1], world_u[:, 0], np.zeros(len(rel))])
-        world_du = np.array(axis_rates) @ rot.T + axis_spin
+        world_du = body_du @ rot.T + axis_spin
         h = self.spec.height
         return BodyState(
             centre=world_c,
@@ -234,6 +179,63 @@ class Pedestrian:
             heading=heading,
             yaw_rate=yaw_rate,
         )
+
+    def _parts(self, ang: dict, dang: dict, bob: float, dbob: float) -> tuple[np.ndarray, ...]:
+        """Centres, velocities, axes and axis rates of the ten parts (torso, head, upper arms,
+        forearms, thighs, shins; left before right) in the body frame: x forward, z up, metres,
+        the origin on the ground below the hips."""
+
+        def link(j, dj, length, a, da):
+            """Centre, distal end and their velocities of a link hanging from joint j."""
+            u = np.array([math.sin(a), 0.0, -math.cos(a)])
+            du = np.array([math.cos(a), 0.0, math.sin(a)]) * da
+            return j + 0.5 * length * u, dj + 0.5 * length * du, j + length * u, dj + length * du, u, du
+
+        hip_z = self.hip_height + bob
+        dz = np.array([0.0, 0.0, dbob])
+        centres = [np.array([0.0, 0.0, hip_z + self.torso / 2]),
+                   np.array([0.0, 0.0, hip_z + self.torso + 0.03 * self.spec.height + self.head_radius])]
+        vels = [dz, dz]
+        axes = [np.array([0.0, 0.0, -1.0])] * 2
+        axis_rates = [np.zeros(3)] * 2
+        shoulders = {s: np.array([0.0, y, hip_z + self.torso]) for s, y in (("l", self.shoulder_half_width), ("r", -self.shoulder_half_width))}
+        hips = {s: np.array([0.0, y, hip_z]) for s, y in (("l", self.hip_half_width), ("r", -self.hip_half_width))}
+        for roots, upper, lower, upper_len, lower_len in ((shoulders, "sh", "fore", self.upper_arm, self.forearm),
+                                                          (hips, "hip", "shin", self.thigh, self.shin)):
+            ends = {}
+            for s in ("l", "r"):
+                c, dc, e, de, u, du = link(roots[s], dz, upper_len, ang[f"{upper}_{s}"], dang[f"{upper}_{s}"])
+                centres.append(c), vels.append(dc), axes.append(u), axis_rates.append(du)
+                ends[s] = (e, de)
+            for s in ("l", "r"):
+                c, dc, _, _, u, du = link(*ends[s], lower_len, ang[f"{lower}_{s}"], dang[f"{lower}_{s}"])
+                centres.append(c), vels.append(dc), axes.append(u), axis_rates.append(du)
+        return np.array(centres), np.array(vels), np.array(axes), np.array(axis_rates)
+
+
+def _gait_angles(phi: float, dphi: float, amp: float, damp: float) -> tuple[dict, dict, float, float]:
+    """Joint angles from the vertical (forward positive, rad) and their rates at gait phase
+    ``phi`` (rad, rate ``dphi``) and stride amplitude ``amp`` (rate ``damp``); with the hips' bob
+    (m) and its rate."""
+
+    def osc(a, p, offset=0.0, k=1):
+        """``a amp sin(k p + offset)`` and its time derivative."""
+        x = k * p + offset
+        return a * amp * math.sin(x), a * (damp * math.sin(x) + amp * math.cos(x) * k * dphi)
+
+    ang, dang = {}, {}
+    for side, off in (("l", 0.0), ("r", np.pi)):
+        p = phi + off
+        ang[f"hip_{side}"], dang[f"hip_{side}"] = osc(0.38, p)
+        knee_s, dknee_s = osc(0.325, p, 1.2)
+        knee, dknee = 0.325 * amp + knee_s, 0.325 * damp + dknee_s
+        ang[f"shin_{side}"] = ang[f"hip_{side}"] - knee
+        dang[f"shin_{side}"] = dang[f"hip_{side}"] - dknee
+        ang[f"sh_{side}"], dang[f"sh_{side}"] = osc(-0.32, p)
+        ang[f"fore_{side}"] = 1.3 * ang[f"sh_{side}"] - 0.35 * (0.5 + amp)
+        dang[f"fore_{side}"] = 1.3 * dang[f"sh_{side}"] - 0.35 * damp
+    bob, dbob = osc(0.02, phi, np.pi / 2, k=2)
+    return ang, dang, bob, dbob
 
 
 def _smoothstep(x: float) -> tuple[float, float]:

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import rowdot
-from .labels import SEMANTIC_CLASSES, Semantic
-from .raytrace import Occluder, segment_rays
+from .labels import Semantic
+from .occluder import Occluder, segment_rays
 from .scene import TEXTURES, Scene
 from .schema import FieldError, Schema, spec
 

@@ -98,7 +98,7 @@ class ConflictConfig(Schema):
     """
 
     kind: str = spec("corner", choices=CONFLICT_KINDS)
-    ego_speed_kmh: float = spec(30.0, min=0.0, max=SPEED_RANGE[1])
+    ego_speed_kmh: float = spec(30.0, min=0.0, max=SPEED_RANGE[1], unit="km/h")
     impact_fraction: tuple[float, float] | None = spec(None, min=0.0, max=1.0)
     ttc_start: tuple[float, float] = spec((4.0, 5.0), min=4.0, max=60.0)
     standing_distance: tuple[float, float] = spec((4.0, 10.0), min=1.0, max=50.0)

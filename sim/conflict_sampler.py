@@ -21,7 +21,8 @@ from .jitter import jitter_scene
 from .layout import ParkedCar
 from .route import Route
 from .scenario import ScenarioError, ScenarioSpec, check_scenario, radar_xy
-from .scene import SceneSpec, build_scene
+from .scene import SceneSpec
+from .meshing import build_scene
 from .schema import FieldError
 
 if TYPE_CHECKING:
@@ -32,8 +33,6 @@ __all__ = ["sample_conflict"]
 
 class _Unsuitable(Exception):
     """The scene cannot hold this kind at all (no through road, no side street): draw another."""
-
-
 
 
 def _through_pairs(fs: FreeSpace) -> list[tuple[int, int]]:
@@ -203,53 +202,53 @@ def _background(fs: FreeSpace, duration: float, cfg: SamplerConfig, rng: np.rand
                           rcs_dbsm=float(rng.normal(*cfg.pedestrian_rcs_dbsm)))
 
 
-def _place(spec_: SceneSpec, speed_kmh: float, cfg: SamplerConfig, rng: np.random.Generator) -> ScenarioSpec:
-    """One attempt at a conflict scenario on one (jittered) scene."""
+@dataclass(frozen=True)
+class _Impact:
+    """Where the conflict pedestrian meets the ego's bumper: route arc length ``s`` (rear axle,
+    m), the world point ``point``, the side ``sigma`` (+1: the pedestrian comes from the ego's
+    left), the offset ``h`` from the bumper's centre (m) and the walk's ``across`` the route
+    (|sin| of the crossing angle)."""
 
-    cc: ConflictConfig = cfg.conflict
-    proto = PROTOCOL[cc.kind]
-    fs = FreeSpace(build_scene(spec_))
-    if not fs.arms:
-        raise _Unsuitable("the scene has no roads (a [layout] or [junction]) to place the ego on")
-    turning = proto.side == "turn" or (cc.kind == "corner" and not _through_pairs(fs))
-    if not turning and not _through_pairs(fs) and cc.kind != "cpnco":
-        raise _Unsuitable(f"the layout ends the ego's road; its conflict is the turning case (cpta), not {cc.kind}")
-    ego = EgoSpec(waypoints=((0.0, 0.0), (1.0, 0.0)))
-    v = speed_kmh / 3.6
-    ttc = float(rng.uniform(*cc.ttc_start))
-    # the ego starts far enough back for the longest time to collision a walk may need
-    far = 60.0 + max(v, 2.0) * (cc.ttc_start[1] + 12.0)
-    if cc.kind == "cpnco":
-        course = _parked_course(fs, spec_, ego, far, rng)
-        junction = dataclasses.replace(spec_.junction, parked=course.parked)
-        spec_ = dataclasses.replace(spec_, junction=junction)
-        fs = FreeSpace(build_scene(spec_))
-    elif turning:
-        course = _turning_course(fs, ego, max(v, TURN_SPEED_RANGE[0] / 3.6), cc, far, rng)
-    else:
-        course = _straight_course(fs, cc.kind, ego, far, rng)
-    fraction = cc.fraction(rng)
-    width, front = ego.width, ego.radar_mount[0]
-    h = width * (fraction - 0.5)  # past the centre line, along the walk
-    # the bumper point the pedestrian meets: on its entry side, so left of the centre line when
-    # it walks to the ego's left
+    s: float
+    point: np.ndarray
+    sigma: float
+    h: float
+    across: float
+
+
+def _impact(course: _Course, ego: EgoSpec, fraction: float) -> _Impact:
+    """The impact point at ``fraction`` of the bumper's width, counted from the pedestrian's
+    entry side (the protocol's impact position)."""
+    front = ego.radar_mount[0]
+    h = ego.width * (fraction - 0.5)  # past the centre line, along the walk
     s0 = bumper_crossing(course.route, front, 0.0, course.point, course.direction)
     if s0 is None:
         raise Unplaceable("the pedestrian's path does not cross the ego's route")
     _, hd, _ = course.route.evaluate(np.array(s0))
     heading = np.array([math.cos(float(hd)), math.sin(float(hd))])
+    # the bumper point the pedestrian meets: on its entry side, so left of the centre line when
+    # it walks to the ego's left
     sigma = 1.0 if float(course.direction @ left_normal(heading)) > 0 else -1.0
     s_c = bumper_crossing(course.route, front, sigma * h, course.point, course.direction)
     if s_c is None:
         raise Unplaceable("the impact point is off the ego's route")
     pos, hd, _ = course.route.evaluate(np.array(s_c))
     heading = np.array([math.cos(float(hd)), math.sin(float(hd))])
-    q = pos + front * heading + sigma * h * left_normal(heading)
     across = abs(float(course.direction @ left_normal(heading)))
     if across < 0.3:
         raise Unplaceable("the pedestrian's path runs nearly along the ego's route")
+    return _Impact(s_c, pos + front * heading + sigma * h * left_normal(heading), sigma, h, across)
+
+
+def _walker(fs: FreeSpace, course: _Course, impact: _Impact, turning: bool, ttc: float, cfg: SamplerConfig,
+            rng: np.random.Generator) -> tuple[PedestrianSpec, float]:
+    """The conflict pedestrian, timed to reach the impact point at ``max(ttc, its walk time)``,
+    and that time (s)."""
+    cc: ConflictConfig = cfg.conflict
+    proto = PROTOCOL[cc.kind]
+    q, h = impact.point, impact.h
     offset = proto.start_offset if proto.start_offset is not None else float(rng.uniform(*cc.corner_start))
-    walk_len = offset if proto.side == "turn" else (offset + h) / across
+    walk_len = offset if proto.side == "turn" else (offset + h) / impact.across
     if turning and cc.kind == "corner":
         walk_len = offset + h + float(rng.uniform(0.0, 5.0))  # along the sidewalk, then across
     if walk_len <= 0.5:
@@ -271,39 +270,81 @@ def _place(spec_: SceneSpec, speed_kmh: float, cfg: SamplerConfig, rng: np.rando
     ped = PedestrianSpec(waypoints=tuple(tuple(float(c) for c in p) for p in waypoints), speed=speed, start_time=t_c - t_walk,
                          gait_phase=float(rng.uniform(0, 2 * math.pi)), height=height, rcs_dbsm=rcs,
                          accel_distance=proto.accel_distance)
-    if v > 0:
-        start_s = s_c - v * t_c
-        if start_s < 0:
-            raise Unplaceable("the ego's route is too short for its start")
-        first = _first_waypoint(course, start_s)
-        ego = dataclasses.replace(ego, waypoints=tuple(tuple(float(c) for c in p) for p in [first, *course.waypoints[1:]]),
-                                  speed_knots=((0.0, v),), corner_radius=course.corner_radius)
-        shift = bumper_crossing(Route.from_waypoints(np.asarray(ego.waypoints), ego.corner_radius), front, sigma * h, course.point,
-                                course.direction)
-        if shift is None or abs(shift - v * t_c) > 0.05:
-            raise Unplaceable("the ego's shortened route moved the impact")
-        contact = contact_time(ego, ped, cfg.pedestrian_radius, t_c + 1.0)
-        if contact is None or contact < 1.0:
-            raise Unplaceable("the bodies would not meet, or meet at once")
-        duration = contact - 1e-3
+    return ped, t_c
+
+
+def _driving(ego: EgoSpec, course: _Course, impact: _Impact, ped: PedestrianSpec, t_c: float, v: float,
+             cfg: SamplerConfig) -> tuple[EgoSpec, float, float]:
+    """The ego driving at ``v`` (m/s) to reach the impact at ``t_c``; with the time the bodies
+    touch and the scenario's duration, which ends just before (s)."""
+    start_s = impact.s - v * t_c
+    if start_s < 0:
+        raise Unplaceable("the ego's route is too short for its start")
+    first = _first_waypoint(course, start_s)
+    ego = dataclasses.replace(ego, waypoints=tuple(tuple(float(c) for c in p) for p in [first, *course.waypoints[1:]]),
+                              speed_knots=((0.0, v),), corner_radius=course.corner_radius)
+    front = ego.radar_mount[0]
+    shift = bumper_crossing(Route.from_waypoints(np.asarray(ego.waypoints), ego.corner_radius), front, impact.sigma * impact.h,
+                            course.point, course.direction)
+    if shift is None or abs(shift - v * t_c) > 0.05:
+        raise Unplaceable("the ego's shortened route moved the impact")
+    contact = contact_time(ego, ped, cfg.pedestrian_radius, t_c + 1.0)
+    if contact is None or contact < 1.0:
+        raise Unplaceable("the bodies would not meet, or meet at once")
+    return ego, contact, contact - 1e-3
+
+
+def _standing(ego: EgoSpec, course: _Course, impact: _Impact, cc: ConflictConfig, rng: np.random.Generator) -> EgoSpec:
+    """The ego standing on its course, ``standing_distance`` before the impact and before the turn."""
+    arcs = np.flatnonzero(course.route.turn)
+    stand = impact.s - float(rng.uniform(*cc.standing_distance))
+    if len(arcs):
+        stand = min(stand, float(course.route.start_s[arcs[0]]) - 1.0)
+    if stand < 0:
+        raise Unplaceable("no room for the standing ego before the pedestrian's path")
+    p, hd, _ = course.route.evaluate(np.array(stand))
+    hv = np.array([math.cos(float(hd)), math.sin(float(hd))])
+    return dataclasses.replace(ego, waypoints=(tuple(map(float, p)), tuple(map(float, p + hv))), speed_knots=((0.0, 0.0),))
+
+
+def _place(spec_: SceneSpec, speed_kmh: float, cfg: SamplerConfig, rng: np.random.Generator) -> ScenarioSpec:
+    """One attempt at a conflict scenario on one (jittered) scene."""
+    cc: ConflictConfig = cfg.conflict
+    proto = PROTOCOL[cc.kind]
+    fs = FreeSpace(build_scene(spec_))
+    if not fs.arms:
+        raise _Unsuitable("the scene has no roads (a [layout] or [junction]) to place the ego on")
+    turning = proto.side == "turn" or (cc.kind == "corner" and not _through_pairs(fs))
+    if not turning and not _through_pairs(fs) and cc.kind != "cpnco":
+        raise _Unsuitable(f"the layout ends the ego's road; its conflict is the turning case (cpta), not {cc.kind}")
+    ego = EgoSpec(waypoints=((0.0, 0.0), (1.0, 0.0)))
+    v = speed_kmh / 3.6
+    ttc = float(rng.uniform(*cc.ttc_start))
+    # the ego starts far enough back for the longest time to collision a walk may need
+    far = 60.0 + max(v, 2.0) * (cc.ttc_start[1] + 12.0)
+    if cc.kind == "cpnco":
+        course = _parked_course(fs, spec_, ego, far, rng)
+        spec_ = dataclasses.replace(spec_, junction=dataclasses.replace(spec_.junction, parked=course.parked))
+        fs = FreeSpace(build_scene(spec_))
+    elif turning:
+        course = _turning_course(fs, ego, max(v, TURN_SPEED_RANGE[0] / 3.6), cc, far, rng)
     else:
-        arcs = np.flatnonzero(course.route.turn)
-        stand = s_c - float(rng.uniform(*cc.standing_distance))
-        if len(arcs):
-            stand = min(stand, float(course.route.start_s[arcs[0]]) - 1.0)
-        if stand < 0:
-            raise Unplaceable("no room for the standing ego before the pedestrian's path")
-        p, hd, _ = course.route.evaluate(np.array(stand))
-        hv = np.array([math.cos(float(hd)), math.sin(float(hd))])
-        ego = dataclasses.replace(ego, waypoints=(tuple(map(float, p)), tuple(map(float, p + hv))), speed_knots=((0.0, 0.0),))
-        contact, duration = None, t_c
+        course = _straight_course(fs, cc.kind, ego, far, rng)
+    fraction = cc.fraction(rng)
+    impact = _impact(course, ego, fraction)
+    ped, t_c = _walker(fs, course, impact, turning, ttc, cfg, rng)
+    if v > 0:
+        ego, contact, duration = _driving(ego, course, impact, ped, t_c, v, cfg)
+    else:
+        ego, contact, duration = _standing(ego, course, impact, cc, rng), None, t_c
     # the paper's corner case starts hidden; the protocol's kinds start where the protocol says
-    if cc.kind == "corner" and not fs.nlos(radar_xy(ego, np.array(0.0)), np.asarray(waypoints[0])[None])[0]:
+    if cc.kind == "corner" and not fs.nlos(radar_xy(ego, np.array(0.0)), np.asarray(ped.waypoints[0])[None])[0]:
         raise Unplaceable(f"the {cc.kind} pedestrian would start in the radar's line of sight")
     peds, kinds = [ped], [cc.kind]
     for _ in range(int(rng.integers(cc.background[0], cc.background[1] + 1))):
         peds.append(_retry(lambda: _background(fs, duration, cfg, rng)))
         kinds.append("background")
+    q = impact.point
     conflict = Conflict(kind=cc.kind, pedestrian=0, time=t_c, point=(float(q[0]), float(q[1])), fraction=fraction,
                         contact_time=contact, ego_speed_kmh=speed_kmh)
     scenario = ScenarioSpec(scene=spec_, ego=ego, pedestrians=tuple(peds), kinds=tuple(kinds), duration=duration, conflict=conflict)

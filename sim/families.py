@@ -94,7 +94,7 @@ def scene_sources(scenes: Sequence[str | Path] | None = None, families: Sequence
     """What scenarios are drawn from, by name: the scene files (the built-in B1 and B2 when
     ``scenes`` is None and no family is given) and the ``families`` (built-in names or family
     files, keyed by their file's stem). Two sources of one name are an error."""
-    from .scene import load_scenes
+    from .meshing import load_scenes
 
     sources: dict[str, SceneSpec | FamilySpec] = {} if families and not scenes else dict(load_scenes(scenes))
     for name in families:

@@ -17,7 +17,7 @@ import numpy as np
 
 from .camera import nearest_hit, pose_matrix, triangle_semantics
 from .labels import Semantic
-from .raytrace import Occluder
+from .occluder import Occluder
 from .scene import Scene
 from .schema import FieldError, Schema, spec
 

@@ -10,79 +10,24 @@ part, wall patch, ground clutter) and a return path; pure specular loops from th
 itself are returns too.
 
 Frames: world, metres, seconds. Each return keeps its provenance (the ordered interactions from
-the transmitter to the receiver) and its class label is derived from it (:func:`label_from_chain`).
+the transmitter to the receiver) and its class label is derived from it
+(:func:`sim.paths.label_from_chain`); the records are in :mod:`sim.paths`, the Embree visibility
+queries in :mod:`sim.occluder`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import IntEnum
 
 import numpy as np
-from embreex import rtcore_scene
-from embreex.mesh_construction import TriangleMesh
-
 from .beams import GROW, Beams, Blockers, Mirrors, Targets, beam_members, trace_beams
-from .geometry import cross2, crosses_any, rowdot
-from .labels import Label
+from .geometry import crosses_any, rowdot
+from .occluder import EPS, Occluder
+from .paths import Kind, Returns, Scatterers, SpecularPaths, label_from_chain, take_rows
 from .scene import Reflectors, Scene
 
-__all__ = [
-    "Kind",
-    "Occluder",
-    "segment_rays",
-    "SpecularPaths",
-    "Scatterers",
-    "Returns",
-    "Tracer",
-    "label_from_chain",
-    "is_nlos",
-]
-
-_EPS = 1e-4  # metres kept clear of a leg's end points in visibility queries
-
-
-class Kind(IntEnum):
-    """What a scatterer is; decides the label of the returns through it."""
-
-    PEDESTRIAN = 0
-    SURFACE = 1  # diffuse patch of a wall or static object
-    GROUND = 2  # curb or road clutter
-    LOOP = 3  # no diffuse scatterer: a pure specular loop back to the radar
-
-
-def _rows(a: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """``a[index]`` along the first axis (a slice, integer or boolean index); numpy's ``take``
-    copies rows of 2-D arrays many times faster than fancy indexing."""
-    if isinstance(index, slice):
-        return a[index]
-    index = np.asarray(index)
-    return np.take(a, np.flatnonzero(index) if index.dtype == bool else index, axis=0)
-
-
-# label by kind (rows: Kind, then any other kind) and order (columns 0 .. 4, 4 meaning > 3)
-_LABELS = np.array(
-    [
-        [Label.NONE, Label.FIRST, Label.SECOND, Label.THIRD, Label.NONE],
-        [Label.NONE, Label.FIRST_SURFACE, Label.NONE, Label.THIRD_SURFACE, Label.NONE],
-        [Label.NONE] * 5,
-        [Label.NONE, Label.FIRST_SURFACE, Label.NONE, Label.THIRD_SURFACE, Label.NONE],
-        [Label.NONE] * 5,
-    ],
-    dtype=np.int8,
-)
-
-def label_from_chain(order: np.ndarray, kind: np.ndarray) -> np.ndarray:
-    """Class id from the number of interactions and the scatterer kind, broadcast.
-
-    Pedestrian chains of order 1-3 are bounces 1-3; static chains of order 1 are 1st-bounce
-    surface, order 3 3rd-bounce surface; static order 2, ground clutter and order > 3 are none.
-    """
-    order = np.clip(np.asarray(order), 0, 4)
-    kind = np.asarray(kind)
-    return _LABELS[np.where((kind >= 0) & (kind < len(Kind)), kind, len(Kind)), order]
-
+__all__ = ["Tracer", "is_nlos"]
 
 def is_nlos(origin_xy: np.ndarray, targets_xy: np.ndarray, reflectors: Reflectors) -> np.ndarray:
     """The paper's rule: a target is NLOS when the ray from the radar to it crosses a reflector.
@@ -93,192 +38,6 @@ def is_nlos(origin_xy: np.ndarray, targets_xy: np.ndarray, reflectors: Reflector
     targets_xy = np.asarray(targets_xy, dtype=np.float64).reshape(-1, 2)
     starts = np.broadcast_to(np.asarray(origin_xy, dtype=np.float64)[:2], targets_xy.shape)
     return crosses_any(starts, targets_xy, reflectors.p0, reflectors.p1)
-
-
-def segment_rays(start: np.ndarray, end: np.ndarray, clear_end: np.ndarray | float = 0.0):
-    """Embree rays (float32) testing segments ``start -> end`` (k, 3) for obstruction.
-
-    The first and last ``_EPS`` metres, plus ``clear_end`` (k,) metres at the end, are not tested,
-    so legs that start or end on a surface do not hit it. Returns origins (k, 3), unit directions
-    (k, 3), distances (k,) and (k,) bool: whether anything is left to test.
-    """
-    d = end - start
-    length = np.linalg.norm(d, axis=1)
-    unit = d / np.maximum(length, 1e-12)[:, None]
-    tfar = length - 2 * _EPS - clear_end
-    origin = np.empty(d.shape, dtype=np.float32)
-    np.add(start, _EPS * unit, out=origin, casting="same_kind")
-    return origin, unit.astype(np.float32), np.maximum(tfar, 0.0).astype(np.float32), tfar > 0
-
-
-class Occluder:
-    """An Embree scene of triangles answering visibility queries (float32 inside)."""
-
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
-        self._scene = rtcore_scene.EmbreeScene()
-        self.n_triangles = len(faces)
-        if len(faces):
-            TriangleMesh(
-                scene=self._scene,
-                vertices=np.ascontiguousarray(vertices, dtype=np.float32),
-                indices=np.ascontiguousarray(faces, dtype=np.int32),
-            )
-
-    def occluded(self, origin: np.ndarray, unit: np.ndarray, tfar: np.ndarray) -> np.ndarray:
-        """Whether each float32 ray of :func:`segment_rays` hits a triangle within ``tfar``."""
-        if self.n_triangles == 0 or len(origin) == 0:
-            return np.zeros(len(origin), dtype=bool)
-        return self._scene.run(origin, unit, dists=tfar, query="OCCLUDED") != -1
-
-    def blocked(self, start: np.ndarray, end: np.ndarray, clear_end: np.ndarray | float = 0.0) -> np.ndarray:
-        """Whether each segment ``start -> end`` (k, 3) hits a triangle (see :func:`segment_rays`)."""
-        if self.n_triangles == 0 or len(start) == 0:
-            return np.zeros(len(start), dtype=bool)
-        origin, unit, tfar, test = segment_rays(start, end, clear_end)
-        return self.occluded(origin, unit, tfar) & test
-
-    def first_hit(self, origin: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Distance (k,) to the first hit (inf for none) and the triangle index (k,) (-1 none)."""
-        if self.n_triangles == 0 or len(origin) == 0:
-            return np.full(len(origin), np.inf), np.full(len(origin), -1, dtype=np.int64)
-        out = self._scene.run(
-            np.ascontiguousarray(origin, dtype=np.float32),
-            np.ascontiguousarray(direction, dtype=np.float32),
-            output=True,
-        )
-        prim = out["primID"].astype(np.int64)
-        dist = np.where(prim >= 0, out["tfar"].astype(np.float64), np.inf)
-        return dist, prim
-
-
-@dataclass(frozen=True)
-class SpecularPaths:
-    """One-way specular paths from one origin to many targets.
-
-    Attributes:
-        target: (p,) index of the target each path ends at.
-        n_reflections: (p,) number of reflections.
-        reflector: (p, R) reflector ids in order from the origin, -1 padded.
-        points: (p, R, 3) reflection points, world, m (nan padded).
-        length: (p,) total length, m.
-        depart: (p, 3) unit direction leaving the origin.
-        arrive: (p, 3) unit direction of travel on the last leg, arriving at the target.
-        gain: (p,) product of the reflections' power coefficients.
-        rays: number of visibility rays cast to find them.
-    """
-
-    target: np.ndarray
-    n_reflections: np.ndarray
-    reflector: np.ndarray
-    points: np.ndarray
-    length: np.ndarray
-    depart: np.ndarray
-    arrive: np.ndarray
-    gain: np.ndarray
-    rays: int
-
-    def __len__(self) -> int:
-        return len(self.target)
-
-    def take(self, index: np.ndarray) -> "SpecularPaths":
-        names = [f for f in SpecularPaths.__dataclass_fields__ if f != "rays"]
-        return SpecularPaths(**{f: _rows(getattr(self, f), index) for f in names}, rays=self.rays)
-
-
-@dataclass(frozen=True)
-class Scatterers:
-    """Diffuse point scatterers of one frame.
-
-    Attributes:
-        position, velocity: (m, 3) world, m and m/s.
-        rcs: (m,) mean monostatic RCS at normal incidence, m^2 (wall patches: sigma0 x area).
-        normal: (m, 2) surface normal of a wall patch, zeros for an isotropic scatterer.
-        exponent: (m,) cosine-lobe exponent n of a wall patch, which scatters
-            ``cos(theta_in)^(n/2) cos(theta_out)^(n/2)`` (0 for other scatterers).
-        bistatic: (m,) exponent b of the bistatic factor ``((1 + cos(beta)) / 2)^b`` every
-            scatterer applies at bistatic angle beta: rough surfaces and bodies return most
-            towards where they are lit from (0: no preference).
-        kind: (m,) :class:`Kind`. object_id: (m,) scene object id; pedestrian ``i`` has id
-            ``len(scene.objects) + i``.
-        instance: (m,) pedestrian instance id, -1 for static. part: (m,) body part, -1 static.
-        clearance: (m,) radius around the point that belongs to its own body (not an occluder).
-    """
-
-    position: np.ndarray
-    velocity: np.ndarray
-    rcs: np.ndarray
-    normal: np.ndarray
-    exponent: np.ndarray
-    bistatic: np.ndarray
-    kind: np.ndarray
-    object_id: np.ndarray
-    instance: np.ndarray
-    part: np.ndarray
-    clearance: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.position)
-
-    @staticmethod
-    def concat(items: list["Scatterers"]) -> "Scatterers":
-        fields = Scatterers.__dataclass_fields__
-        return Scatterers(**{f: np.concatenate([getattr(s, f) for s in items]) for f in fields})
-
-    def take(self, index: np.ndarray) -> "Scatterers":
-        return Scatterers(**{f: _rows(getattr(self, f), index) for f in Scatterers.__dataclass_fields__})
-
-
-@dataclass(frozen=True)
-class Returns:
-    """Radar returns of one frame with their provenance (all arrays have r rows).
-
-    Attributes:
-        scatterer: index into the frame's :class:`Scatterers`, -1 for specular loops.
-        kind: the scatterer's :class:`Kind`. order: number of interactions.
-        label: class id from :func:`label_from_chain`.
-        chain_object: (r, C) object id of each interaction from TX to RX, -1 padded.
-        chain_reflector: (r, C) reflector id of each interaction, -1 at the diffuse one.
-        chain_point: (r, C, 3) interaction points (nan padded).
-        length: total path length (m). range_rate: d(length)/dt / 2 (m/s).
-        out_length, in_length: unfolded lengths before and after the scatterer (m).
-        depart, arrive: (r, 3) unit directions leaving the radar and arriving back at it
-            (``arrive`` points from the radar towards the last interaction).
-        rcs: scatterer RCS including its bistatic/diffuse pattern (m^2), before fluctuation.
-        gain: product of specular power coefficients.
-        instance: pedestrian instance id, -1 static. scatterer_position: (r, 3) true position.
-    """
-
-    scatterer: np.ndarray
-    kind: np.ndarray
-    order: np.ndarray
-    label: np.ndarray
-    chain_object: np.ndarray
-    chain_reflector: np.ndarray
-    chain_point: np.ndarray
-    length: np.ndarray
-    range_rate: np.ndarray
-    out_length: np.ndarray
-    in_length: np.ndarray
-    depart: np.ndarray
-    arrive: np.ndarray
-    rcs: np.ndarray
-    gain: np.ndarray
-    instance: np.ndarray
-    scatterer_position: np.ndarray
-    rays: int = 0
-
-    def __len__(self) -> int:
-        return len(self.scatterer)
-
-    @staticmethod
-    def concat(items: list["Returns"]) -> "Returns":
-        names = [f for f in Returns.__dataclass_fields__ if f != "rays"]
-        out = {f: np.concatenate([getattr(r, f) for r in items]) for f in names}
-        return Returns(**out, rays=sum(r.rays for r in items))
-
-    def take(self, index: np.ndarray) -> "Returns":
-        names = [f for f in Returns.__dataclass_fields__ if f != "rays"]
-        return Returns(**{f: _rows(getattr(self, f), index) for f in names}, rays=self.rays)
 
 
 @dataclass(frozen=True)
@@ -310,8 +69,8 @@ class _Legs:
         for k in range(3):
             u = self.delta[k].ravel() * scale
             unit[:, k] = u
-            origin[:, k] = self.nodes[k][:, :-1].ravel() + _EPS * u
-        tfar = length - 2 * _EPS - self.clear.ravel()
+            origin[:, k] = self.nodes[k][:, :-1].ravel() + EPS * u
+        tfar = length - 2 * EPS - self.clear.ravel()
         return origin, unit, np.maximum(tfar, 0.0).astype(np.float32), tfar > 0
 
     def unit(self, index: np.ndarray, leg: int) -> np.ndarray:
@@ -594,13 +353,13 @@ class Tracer:
         out_i, back_i, order, length = out_i[keep], back_i[keep], order[keep], length[keep]
         j = paths.target[out_i]
 
-        d_out, d_back = _rows(paths.depart, out_i), _rows(paths.depart, back_i)
-        a_out, a_back = _rows(paths.arrive, out_i), _rows(paths.arrive, back_i)
-        v_sc = _rows(sc.velocity, j)
+        d_out, d_back = take_rows(paths.depart, out_i), take_rows(paths.depart, back_i)
+        a_out, a_back = take_rows(paths.arrive, out_i), take_rows(paths.arrive, back_i)
+        v_sc = take_rows(sc.velocity, j)
         dldt = -rowdot(d_out + d_back, v_radar) + rowdot(a_out + a_back, v_sc)
 
         # diffuse pattern: wall patches by incidence/exit angles, bodies by bistatic angle beta
-        normal = _rows(sc.normal, j)
+        normal = take_rows(sc.normal, j)
         n3 = (normal[:, 0], normal[:, 1], 0.0)
         cos_in = np.clip(-rowdot(a_out, n3), 0.0, 1.0)
         cos_out = np.clip(-rowdot(a_back, n3), 0.0, 1.0)
@@ -638,7 +397,7 @@ class Tracer:
             rcs=rcs,
             gain=paths.gain[out_i] * paths.gain[back_i],
             instance=sc.instance[j],
-            scatterer_position=_rows(sc.position, j),
+            scatterer_position=take_rows(sc.position, j),
             rays=paths.rays,
         )
 

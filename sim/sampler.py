@@ -25,7 +25,8 @@ from .jitter import JitterConfig, jitter_scene
 from .plan import PAPER_CONFIGURATIONS
 from .route import Route
 from .scenario import EGO_KINDS, ScenarioError, ScenarioSpec, check_scenario, radar_xy
-from .scene import SceneSpec, build_scene, layout_name
+from .scene import SceneSpec, layout_name
+from .meshing import build_scene
 from .schema import FieldError, Schema, spec
 
 __all__ = ["SamplerConfig", "sample_scenario", "demo_scenario", "draw_roles"]

@@ -67,7 +67,9 @@ def spec(default: Any = dataclasses.MISSING, *, doc: str = "", factory: Any = No
     """A dataclass field with validation rules.
 
     Rules: ``min``/``max`` (inclusive), ``gt``/``lt`` (exclusive), ``choices`` (allowed values),
-    ``length`` (exact tuple length), ``min_length``.
+    ``items`` (the allowed values of each item of a tuple), ``length`` (exact tuple length),
+    ``min_length``. ``doc`` (what the field is) and ``unit`` are no rules: the command line
+    builds its flags' help from them (:mod:`nlos.cli.args`).
     """
     meta = {"doc": doc, **rules}
     if factory is not None:
@@ -256,6 +258,10 @@ def _check_rules(value: Any, meta: Mapping[str, Any], path: str) -> None:
         allowed = ", ".join(repr(c) for c in meta["choices"])
         raise FieldError(path, f"expected one of {allowed}, got {value!r}")
     if isinstance(value, tuple):
+        for i, item in enumerate(value if "items" in meta else ()):
+            if item not in meta["items"]:
+                allowed = ", ".join(repr(c) for c in meta["items"])
+                raise FieldError(_join(path, i), f"expected one of {allowed}, got {item!r}")
         if "length" in meta and len(value) != meta["length"]:
             raise FieldError(path, f"expected {meta['length']} values, got {len(value)}")
         if "min_length" in meta and len(value) < meta["min_length"]:

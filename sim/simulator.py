@@ -14,10 +14,14 @@ import numpy as np
 
 from .actors import BodyState, Ego, OdometryConfig, Pedestrian, body_mesh, scatter_points
 from .geometry import rowdot
-from .radar import Detections, RadarConfig, detect
-from .raytrace import Kind, Occluder, Returns, Scatterers, Tracer, is_nlos
+from .detection import Detections, detect
+from .radar import RadarConfig
+from .raytrace import Tracer, is_nlos
+from .occluder import Occluder
+from .paths import Kind, Returns, Scatterers
 from .scenario import ScenarioSpec
-from .scene import OBJECT_KINDS, build_scene
+from .scene import OBJECT_KINDS
+from .meshing import build_scene
 from .schema import Schema, spec
 
 __all__ = ["SimulationConfig", "PedestrianTruth", "RadarFrame", "Simulator"]

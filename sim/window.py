@@ -23,7 +23,6 @@ import numpy as np
 from .geometry import cross2, mirror
 
 if TYPE_CHECKING:
-    from .radar import RadarConfig
     from .scene import Reflectors
     from .simulator import Simulator
 

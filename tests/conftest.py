@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from sim.raytrace import Tracer
-from sim.scene import load_scene
+from sim.meshing import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ROOT / "scenes"

@@ -28,10 +28,13 @@ class Growth(Schema):
     localization scores (hidden, with ``min_points`` points or more,
     :func:`nlos.bench.localize.scored_nlos_frames`)."""
 
-    scenarios: int = spec(8, min=1, max=100_000)
-    min_nlos_frames: int = spec(0, min=0, max=10_000_000)
-    max_scenarios: int = spec(400, min=1, max=100_000)
-    grow_on: str = spec("observed", choices=("observed", "scored"))
+    scenarios: int = spec(8, min=1, max=100_000, doc="scenarios per value")
+    min_nlos_frames: int = spec(0, min=0, max=10_000_000,
+                                doc="grow each value's scenarios until they hold this many NLOS pedestrian-frames")
+    max_scenarios: int = spec(400, min=1, max=100_000, doc="with min_nlos_frames: at most this many scenarios per value")
+    grow_on: str = spec("observed", choices=("observed", "scored"),
+                        doc="what min_nlos_frames counts: frames a hidden pedestrian is NLOS-observed in (one detection) "
+                            "or those the localization scores (min_points points or more)")
 
     def _check(self) -> None:
         if self.min_nlos_frames and self.max_scenarios < self.scenarios:

@@ -22,7 +22,7 @@ from ..metrics import macro_f1_interval, point_metrics
 from ..tables import Interval, jsonable, write_table
 from .localize import LAYOUTS, Localization
 
-__all__ = ["write_tables", "summary"]
+__all__ = ["write_tables", "summary", "summary_text"]
 
 #: The paper's figures (real data) shown under each table.
 PAPER_NOTES = {
@@ -223,3 +223,20 @@ def summary(cfg: BenchConfig, data: Path, points: dict, fusion: dict, loc: Local
         "stress": {k: v for k, v in (stress or {}).items() if k in ("values", "unit", "family", "rows")},
         "figures": figures + list((closed_loop or {}).get("figures", [])) + [f"stress/{f}" for f in (stress or {}).get("figures", [])],
     })
+
+
+def summary_text(summary: dict, out: Path) -> str:
+    """The localization and runtime lines of a bench summary (what ``nlos bench`` prints after
+    its tables)."""
+    loc, rt = summary["localization"], summary["runtime_ms"]
+
+    def num(v, digits=2):
+        return "-" if v is None else f"{v:.{digits}f}"
+
+    lines = [f"ego-{ego}: LOS error {num(r['los_error_m'])} m, NLOS error {num(r['nlos_error_m'])} m, NLOS recall "
+             f"{num(r['nlos_recall'])}, false positives {num(r['false_positives_per_frame'])}/frame"
+             for ego, r in ((e, loc[e]) for e in ("static", "dynamic"))]
+    lines.append(f"runtime: learning {rt['learning']:.1f} ms + tracing {rt['tracing']:.1f} ms = {rt['total']:.1f} ms "
+                 f"({rt['fps']:.1f} FPS); early detection {num(summary['early_detection_s'])} s; "
+                 f"wrote {out}/summary.json in {summary['stages_s']['total_s'] / 60:.1f} min")
+    return "\n".join(lines)

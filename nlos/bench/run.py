@@ -18,7 +18,7 @@ from sim.provenance import git_commit
 from sim.families import builtin_family
 from sim.plan import PlannedScenario, split_plan
 from sim.scenario import EGO_KINDS
-from sim.scene import load_scenes
+from sim.meshing import load_scenes
 from sim.stats import realism_report
 
 from ..closedloop import ClosedLoopConfig, run_closed_loop

@@ -24,7 +24,8 @@ from sim.actors import EgoSpec, PedestrianSpec
 from sim.camera import CameraConfig
 from sim.env import EnvConfig, RadarEnv
 from sim.scenario import ScenarioSpec
-from sim.scene import builtin_scene, load_scene
+from sim.scene import builtin_scene
+from sim.meshing import load_scene
 from sim.simulator import SimulationConfig
 
 FAST = SimulationConfig(max_order=2, patch_spacing=0.5, points_per_part=2)
@@ -115,5 +116,5 @@ def test_closedloop_writes_its_table_and_needs_a_run_for_the_tracked_policies(tm
 
 
 def test_an_unknown_policy_is_a_configuration_error():
-    with pytest.raises(ValueError, match="unknown policy 'brake_always'"):
+    with pytest.raises(ValueError, match=r"policies\[1\]': expected one of 'no_aeb'.*got 'brake_always'"):
         dataclasses.replace(ClosedLoopConfig(), policies=("oracle", "brake_always"))

@@ -13,8 +13,10 @@ import sys
 import numpy as np
 from sim.beams import Targets, beam_members
 from sim.geometry import cross2, crosses_any
-from sim.raytrace import Kind, Scatterers, Tracer
-from sim.scene import ObjectSpec, SceneSpec, WallSpec, build_scene
+from sim.raytrace import Tracer
+from sim.paths import Kind, Scatterers
+from sim.scene import ObjectSpec, SceneSpec, WallSpec
+from sim.meshing import build_scene
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from image_source import image_source_paths  # noqa: E402

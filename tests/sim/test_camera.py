@@ -27,7 +27,8 @@ from sim.camera import (
     unproject,
 )
 from sim.labels import SEMANTIC_CLASSES, Semantic
-from sim.scene import SceneSpec, WallSpec, build_scene
+from sim.scene import SceneSpec, WallSpec
+from sim.meshing import build_scene
 from sim.schema import ConfigError, from_dict
 
 FACE_X = 9.85

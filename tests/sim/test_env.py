@@ -19,7 +19,8 @@ from sim.env import ENV_ID, EnvConfig, RadarEnv, RewardConfig, advance, step_rew
 from sim.route import Route, SpeedProfile
 from sim.sampler import SamplerConfig
 from sim.scenario import ScenarioSpec
-from sim.scene import builtin_scene, load_scene
+from sim.scene import builtin_scene
+from sim.meshing import load_scene
 from sim.simulator import SimulationConfig
 
 #: A lighter simulation (2nd order, coarser wall patches, fewer body scatterers): the geometry

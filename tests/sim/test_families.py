@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from sim.families import BUILTIN_FAMILIES, builtin_family, load_family, sample_member, scene_hash
 from sim.freespace import FreeSpace
 from sim.raytrace import Tracer
-from sim.scene import build_scene
+from sim.meshing import build_scene
 from sim.schema import ConfigError
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))

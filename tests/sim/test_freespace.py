@@ -9,8 +9,9 @@ import pytest
 from shapely.geometry import Point
 
 from sim.freespace import FreeSpace, ego_footprint
-from sim.layout import Arm, Junction, ParkedCar, TJunction, WallOverride
-from sim.scene import ObjectSpec, SceneSpec, WallSpec, build_scene
+from sim.layout import Arm, Junction, ParkedCar, WallOverride
+from sim.scene import ObjectSpec, SceneSpec, WallSpec
+from sim.meshing import build_scene
 
 
 @pytest.fixture(scope="module")

@@ -95,7 +95,8 @@ def test_ray_completes_an_interrupted_local_run_into_the_full_one(tmp_path, scen
 def test_a_failed_job_raises_its_own_error(tmp_path, scenes, on_ray, backend, error):
     """A worker's error reaches the caller as itself (not wrapped by the pool or by Ray); a Ray
     node that does not see the output directory says so."""
-    from sim.generate import _Job, _Processes, _RayTasks
+    from sim.executors import _Processes, _RayTasks
+    from sim.generate import _Job
 
     runner = _Processes(2) if backend == "processes" else _RayTasks(on_ray, 2)
     try:
@@ -275,7 +276,7 @@ def test_a_second_writer_is_refused_and_a_stale_lock_taken_over(tmp_path, scenes
     import subprocess
     import sys
 
-    from sim.generate import LOCK
+    from sim.ownership import LOCK
 
     lock = tmp_path / LOCK
     lock.write_text(json.dumps({"pid": os.getppid(), "host": socket.gethostname()}))

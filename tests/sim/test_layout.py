@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from sim.layout import Arm, FarWall, Junction, ParkedCar, TJunction, WallOverride
-from sim.scene import SceneSpec, build_scene
+from sim.scene import SceneSpec
+from sim.meshing import build_scene
 from sim.schema import ConfigError, FieldError, from_dict
 
 

@@ -15,7 +15,8 @@ import pytest
 from sim.actors import Pedestrian, PedestrianSpec, body_mesh
 from sim.labels import Semantic
 from sim.lidar import Lidar, LidarConfig
-from sim.scene import SceneSpec, WallSpec, build_scene
+from sim.scene import SceneSpec, WallSpec
+from sim.meshing import build_scene
 from sim.schema import ConfigError, from_dict
 
 FACE_X = 9.85

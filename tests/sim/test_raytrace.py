@@ -17,8 +17,11 @@ import numpy as np
 import pytest
 
 from sim.labels import Label
-from sim.raytrace import Kind, Occluder, Scatterers, Tracer, is_nlos, label_from_chain
-from sim.scene import SceneSpec, WallSpec, build_scene, load_scene
+from sim.raytrace import Tracer, is_nlos
+from sim.occluder import Occluder
+from sim.paths import Kind, Scatterers, label_from_chain
+from sim.scene import SceneSpec, WallSpec
+from sim.meshing import build_scene, load_scene
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from image_source import image_source_paths  # noqa: E402

@@ -16,7 +16,8 @@ from sim.layout import Arm, Junction
 from sim.conflict_sampler import sample_conflict
 from sim.sampler import SamplerConfig, sample_scenario
 from sim.scenario import ScenarioError
-from sim.scene import SceneSpec, build_scene
+from sim.scene import SceneSpec
+from sim.meshing import build_scene
 
 STEP = 0.1
 RADIUS = SamplerConfig().pedestrian_radius

@@ -272,7 +272,7 @@ def test_ego_speeds_0_and_50_kmh_sample_and_simulate(scenes, kmh):
 
 def test_hidden_pedestrians_start_hidden_in_their_branch_and_walk_to_the_junction(scenes):
     from sim.raytrace import is_nlos
-    from sim.scene import build_scene
+    from sim.meshing import build_scene
 
     seen = Counter()
     for ego in ("static", "dynamic"):

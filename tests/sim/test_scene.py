@@ -17,7 +17,8 @@ import pytest
 import trimesh
 
 from sim.schema import ConfigError
-from sim.scene import Scene, load_scene
+from sim.scene import Scene
+from sim.meshing import load_scene
 
 REPO = Path(__file__).resolve().parents[2]
 B1 = REPO / "scenes" / "b1.toml"

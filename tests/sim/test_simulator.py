@@ -107,7 +107,7 @@ def test_odometry_is_not_the_true_pose_when_driving(b1):
 
 
 def test_micro_doppler_of_limbs_and_turning_ego_match_finite_differences(b1):
-    from sim.raytrace import Kind
+    from sim.paths import Kind
 
     peds = (
         PedestrianSpec(waypoints=((2.0, 9.0), (2.0, -9.0)), speed=1.6),

@@ -12,7 +12,7 @@ import pytest
 
 from nlos.cli import main
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "sim"))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "sim"))
 from image_source import image_source_paths  # noqa: E402
 
 from conftest import ROOT, SCENES  # noqa: E402

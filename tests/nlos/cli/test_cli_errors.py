@@ -294,7 +294,7 @@ def test_ctrl_c_in_a_ray_generation_leaves_complete_files_and_resumes_byte_ident
 
 @pytest.mark.slow
 def test_a_second_concurrent_writer_is_refused(world, tmp_path, capsys):
-    from sim.generate import LOCK
+    from sim.ownership import LOCK
 
     out = tmp_path / "busy"
     first = _cli("generate", "--out", str(out), "--scenarios", "4", "--config", str(world / "tiny_gen.toml"))

@@ -162,11 +162,10 @@ def test_a_speed_sweep_of_conflict_scenarios_sets_the_conflict_speed():
 
 
 def test_the_turning_case_without_a_speed_takes_its_own_default():
-    from nlos.cli import _with_conflict
-    from sim.generate import GenerationConfig
+    from sim.generate import GenerationConfig, with_conflict
 
-    assert _with_conflict(GenerationConfig(), "cpta", None).sampler.conflict.ego_speed_kmh == 15.0
-    assert _with_conflict(GenerationConfig(), "cpna", None).sampler.conflict.ego_speed_kmh == 30.0
+    assert with_conflict(GenerationConfig(), "cpta", None).sampler.conflict.ego_speed_kmh == 15.0
+    assert with_conflict(GenerationConfig(), "cpna", None).sampler.conflict.ego_speed_kmh == 30.0
 
 
 def test_an_unknown_sweep_parameter_is_one_line(tiny_dataset, tmp_path, capsys):

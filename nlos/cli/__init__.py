@@ -1,0 +1,111 @@
+"""Command-line interface: ``nlos <command>`` (also ``python -m nlos``).
+
+Every argument is checked when parsed (ranges, finiteness, file kinds); a flag that sets a
+configuration field takes its type, range, choices and help from the field's schema
+(:mod:`nlos.cli.args`). Known errors (bad configuration, data or runs, files that cannot be read
+or written) print one line and exit with status 2; Ctrl-C exits with 130 after saying how to
+resume; a closed pipe (``| head``) exits quietly. Anything else is a bug and keeps its traceback.
+
+One module per command group: :mod:`~nlos.cli.scenes` (scene, paths, view), :mod:`~nlos.cli.data`
+(generate, stats), :mod:`~nlos.cli.model` (train, evaluate, ablate) and
+:mod:`~nlos.cli.evaluation` (bench, sweep, closedloop).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from typing import Iterable
+
+from sim.dataset import DatasetError
+from sim.schema import ConfigError
+
+from ..checkpoint import RunError
+from . import data, evaluation, model, scenes
+from .args import Interrupted, Parser
+
+__all__ = ["main", "build_parser"]
+
+#: Every command: name -> (help, the function adding its arguments, its handler).
+COMMANDS = {**scenes.COMMANDS, **data.COMMANDS, **model.COMMANDS, **evaluation.COMMANDS}
+
+
+def build_parser(commands: Iterable[str] | None = None) -> Parser:
+    """The parser of every command, with the arguments of ``commands`` (None: all) built; the
+    others are only listed, so that a command imports no more than it needs."""
+    from .. import __version__
+
+    parser = Parser(prog="nlos", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--version", action="version", version=f"nlos-radar {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, (text, arguments, handler) in COMMANDS.items():
+        p = sub.add_parser(name, help=text)
+        if commands is None or name in commands:
+            arguments(p)
+        p.set_defaults(func=handler)
+    return parser
+
+
+def _glue_coordinates(argv: list[str]) -> list[str]:
+    """Let ``--from -8,-1`` through: argparse would take ``-8,-1`` for an option."""
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] in ("--from", "--to") and i + 1 < len(argv):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
+#: Errors of the input, not of the program: one line, status 2.
+_KNOWN = (ConfigError, DatasetError, RunError, FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError)
+
+
+def _known() -> tuple[type, ...]:
+    from sim.executors import ClusterError
+    from sim.scenario import ScenarioError
+
+    return (*_KNOWN, ClusterError, ScenarioError)
+
+
+def _one_line(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}"
+    return " ".join(str(exc).split())
+
+
+def main(argv: list[str] | None = None) -> int:
+    from sim.generate import GenerationInterrupted
+
+    argv = _glue_coordinates(sys.argv[1:] if argv is None else list(argv))
+    command = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser([command] if command in COMMANDS else [])
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a usage error (its line is printed), --help or --version
+        return int(exc.code or 0)
+    if getattr(args, "threads", None) is not None:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    try:
+        status = args.func(args)
+        sys.stdout.flush()
+        return status
+    except (GenerationInterrupted, Interrupted) as exc:
+        print(f"interrupted: {_one_line(exc)}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # the reader went away (`| head`): nothing more to say, and nothing left to flush at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
+    except Exception as exc:
+        if not isinstance(exc, _known()):
+            raise
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        return 2
