@@ -267,15 +267,8 @@ def run_episode(env: RadarEnv, seed: int, policy: str, cfg: ClosedLoopConfig, lo
             shown = tracks.reported
             seen, seen_v = tracks.position[shown], tracks.velocity[shown]
             if scores is not None:
-                rp = info["radar_pose"]
-                local_truth = to_local(truth, rp[:2], rp[3])
-                observed = supported(info["radar_instance"], is_pedestrian(info["radar_label"]), len(truth), cfg.min_points)
-                nlos = info["pedestrians"]["nlos"][present]
-                ids = [(seed, p) for p in range(len(truth))]
-                local_tracks = to_local(seen, pose[:2], pose[2])
-                scores.frame.add(est.position[keep], local_truth, nlos, observed, ids=ids, group=seed)
-                scores.tracked.add(local_tracks, local_truth, nlos, observed, ids=ids, group=seed)
-                scores.identity.add([(seed, int(k)) for k in tracks.ids[shown]], local_tracks, local_truth, observed, ids)
+                _score_step(scores, info, seed, est.position[keep], to_local(seen, pose[:2], pose[2]), tracks.ids[shown],
+                            cfg.min_points)
         else:
             seen, seen_v = np.zeros((0, 2)), np.zeros((0, 2))
         ttc = float(np.min(time_to_collision(_planned(route, odo.distance, odo.speed), 0.0, seen, seen_v, footprint, radius,
@@ -298,13 +291,34 @@ def run_episode(env: RadarEnv, seed: int, policy: str, cfg: ClosedLoopConfig, lo
         if terminated or truncated:
             break
     true_ttc = np.array(true_ttc)
-    window = max(1, int(round(cfg.false_window / env.dt)))
-    onsets = [k for k in range(len(warnings)) if warnings[k] and (k == 0 or not warnings[k - 1])]
+    first, false = _warnings(warnings, true_ttc, max(1, int(round(cfg.false_window / env.dt))), env.dt)
+    return EpisodeResult(collided, float(impact), float(info["route_s"]), steps, first, false,
+                         0.0 if collided else float(min(true_ttc.min(initial=math.inf), cfg.horizon)), wall)
+
+
+def _score_step(scores: TrackingScores, info: dict, seed: int, estimates: np.ndarray, tracks: np.ndarray,
+                track_ids: np.ndarray, min_points: int) -> None:
+    """Score one step's estimates and shown tracks (radar frame, m) against the truth in ``info``;
+    pedestrian ``p`` of episode ``seed`` is identity ``(seed, p)``."""
+    present = info["pedestrians"]["present"]
+    truth = info["pedestrians"]["position"][present]
+    rp = info["radar_pose"]
+    local_truth = to_local(truth, rp[:2], rp[3])
+    observed = supported(info["radar_instance"], is_pedestrian(info["radar_label"]), len(truth), min_points)
+    nlos = info["pedestrians"]["nlos"][present]
+    ids = [(seed, p) for p in range(len(truth))]
+    scores.frame.add(estimates, local_truth, nlos, observed, ids=ids, group=seed)
+    scores.tracked.add(tracks, local_truth, nlos, observed, ids=ids, group=seed)
+    scores.identity.add([(seed, int(k)) for k in track_ids], tracks, local_truth, observed, ids)
+
+
+def _warnings(warned: list[bool], true_ttc: np.ndarray, window: int, dt: float) -> tuple[float | None, int]:
+    """The time of the first real warning (s; None: none) and how many were false: a warning's
+    onset is false when no pedestrian was on a collision course within ``window`` steps of it."""
+    onsets = [k for k in range(len(warned)) if warned[k] and (k == 0 or not warned[k - 1])]
     false = [bool(np.all(np.isinf(true_ttc[max(0, k - window):k + window + 1]))) for k in onsets]
     real = [k for k, f in zip(onsets, false) if not f]
-    first = real[0] * env.dt if real else None
-    return EpisodeResult(collided, float(impact), float(info["route_s"]), steps, first, sum(false),
-                         0.0 if collided else float(min(true_ttc.min(initial=math.inf), cfg.horizon)), wall)
+    return (real[0] * dt if real else None), sum(false)
 
 
 def _env_config(base: EnvConfig, speed_kmh: float, camera: bool) -> EnvConfig:

@@ -314,13 +314,18 @@ def _train_epoch(model: torch.nn.Module, loop: _Loop, batches: Iterable[Batch], 
     return {k: v / max(n, 1) for k, v in sums.items()}
 
 
-def _splits(data: str | Path | list[Sequence]) -> tuple[list[Sequence], list[Sequence]]:
-    """The training and the held-out sequences of the data."""
+def _splits(data: str | Path | list[Sequence], state: dict | None, out: Path) -> tuple[list[Sequence], list[Sequence], str]:
+    """The training and the held-out sequences of the data, and its identity (which a resumed
+    run's ``state`` must have)."""
     sequences = open_dataset(data) if not isinstance(data, list) else data
     train_seqs = [s for s in sequences if s.split in TRAIN_SPLITS]
+    held_seqs = [s for s in sequences if s.split in HELD_OUT]
     if not train_seqs:
         raise DatasetError(f"{data}: no sequences in the training split {TRAIN_SPLITS}")
-    return train_seqs, [s for s in sequences if s.split in HELD_OUT]
+    data_id = _data_identity(train_seqs + held_seqs)
+    if state is not None and state["data"] != data_id:
+        raise RunError(f"{out}: was trained on other data (scenario names, splits or sizes differ); resume it on its own --data")
+    return train_seqs, held_seqs, data_id
 
 
 def _new_run(run: RunDir, cfg: TrainConfig) -> None:
@@ -329,6 +334,18 @@ def _new_run(run: RunDir, cfg: TrainConfig) -> None:
     for old in (run.best, run.last):
         old.unlink(missing_ok=True)
     run.config.write_text(json.dumps(to_dict(cfg), indent=1) + "\n")
+
+
+def _resume(run: RunDir, loop: _Loop, state: dict, cfg: TrainConfig, log) -> tuple[int, float, dict]:
+    """Restore the loop of an interrupted run; its finished epochs, seconds and best so far."""
+    loop.restore(state)
+    first, seconds, best = state["epoch"], state["seconds"], state["best"]
+    # an epoch logged after the last resumable state is trained again
+    lines = run.metrics.read_text().splitlines(keepends=True)[:first]
+    run.metrics.write_text("".join(lines))
+    log(f"resuming {run.path} after epoch {first} of {cfg.epochs} (best so far: epoch {best['epoch']}, "
+        f"macro-F1 {best['score']:.3f})")
+    return first, seconds, best
 
 
 def train(
@@ -370,10 +387,7 @@ def train(
     cfg, loaded = _start(model, cfg, state, log)
     n_params = count_parameters(model)
     freeze(model, cfg.init.freeze, loaded)
-    train_seqs, held_seqs = _splits(data)
-    data_id = _data_identity(train_seqs + held_seqs)
-    if state is not None and state["data"] != data_id:
-        raise RunError(f"{out}: was trained on other data (scenario names, splits or sizes differ); resume it on its own --data")
+    train_seqs, held_seqs, data_id = _splits(data, state, out)
     scored_on = "held-out frames" if held_seqs else "training frames"
     train_set = FrameDataset(train_seqs, cfg.data, use_camera=cfg.uses_camera, frame_stride=cfg.train_frame_stride)
     held_set = FrameDataset(held_seqs or train_seqs, cfg.data, use_camera=cfg.uses_camera)
@@ -390,13 +404,7 @@ def train(
     wrap = progress or (lambda it, total, desc: it)
     first, seconds, best = 0, 0.0, {"score": -1.0, "epoch": -1, "metrics": None}
     if state is not None:
-        loop.restore(state)
-        first, seconds, best = state["epoch"], state["seconds"], state["best"]
-        # an epoch logged after the last resumable state is trained again
-        lines = run.metrics.read_text().splitlines(keepends=True)[:first]
-        run.metrics.write_text("".join(lines))
-        log(f"resuming {out} after epoch {first} of {cfg.epochs} (best so far: epoch {best['epoch']}, "
-            f"macro-F1 {best['score']:.3f})")
+        first, seconds, best = _resume(run, loop, state, cfg, log)
     t0 = time.perf_counter() - seconds
     with open(run.metrics, "w" if state is None else "a") as log_file:
         for epoch in range(first, cfg.epochs):

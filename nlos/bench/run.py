@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -22,11 +23,11 @@ from sim.meshing import load_scenes
 from sim.stats import realism_report
 
 from ..closedloop import ClosedLoopConfig, run_closed_loop
-from ..datasets import open_dataset
+from ..datasets import Sequence, open_dataset
 from ..train import HELD_OUT, TrainConfig, ablation_configs
 from .config import BenchConfig
 from .figures import draw_frame
-from .localize import localize
+from .localize import Localization, localize
 from .report import summary, write_tables
 from .runs import Fitted, Runs, data_fingerprint
 
@@ -80,6 +81,138 @@ def estimate_minutes(cfg: BenchConfig, frames: int, held_out_frames: int, to_gen
     return seconds / 60
 
 
+def _announce(cfg: BenchConfig, plan: list[PlannedScenario], existing: int, data: Path, out: Path, reuse: bool) -> str:
+    """What the run will do and roughly how long it takes."""
+    runs = training_runs(cfg)
+    frames_per = round(cfg.generation.sampler.duration * cfg.generation.simulation.radar.frame_rate_hz)
+    held = sum(p.split in HELD_OUT for p in plan)
+    extra_frames = (frames_per * cfg.ood_scenarios * len(cfg.ood_families)
+                    + _STRESS_FRAMES * cfg.stress.scenarios * len(cfg.stress.speeds_kmh))
+    minutes = estimate_minutes(cfg, frames_per * len(plan), frames_per * held, frames_per * max(0, len(plan) - existing),
+                               extra_frames)
+    ood = f" -> {cfg.ood_scenarios} scenarios of each of {len(cfg.ood_families)} junction families" if cfg.ood_scenarios else ""
+    loop = (f" -> closed loop: {cfg.closed_loop_scenarios} scenarios at each of {len(cfg.closed_loop_speeds_kmh)} speeds"
+            if cfg.closed_loop_scenarios else "")
+    stress = (f" -> stress test: {cfg.stress.conflict.kind} conflicts at {len(cfg.stress.speeds_kmh)} ego speeds"
+              if cfg.stress.scenarios else "")
+    return (f"nlos bench: {len(plan)} scenarios ({held} held out) -> {len(runs)} trainings (the fusion model, 2 learned "
+            f"baselines, {len(runs) - 3} ablations) -> localization with the tracer and 3 other localizers{ood}{loop}{stress} -> "
+            f"tables; roughly {minutes:.0f} min on a quiet 2-core machine{' (less with --reuse)' if reuse else ''}. "
+            f"Data: {data}; runs: {out / 'runs'}; results: {out}")
+
+
+@dataclass
+class _Bench:
+    """One run of the bench: what it was given and what its stages have made so far (each stage
+    is a method; ``stages`` holds their seconds)."""
+
+    out: Path
+    cfg: BenchConfig
+    data: Path
+    scenes: dict
+    plan: list[PlannedScenario]
+    foreign: bool  # the data was made elsewhere: read it, never write into it
+    reuse: bool
+    wrap: Callable
+    log: Callable
+    stages: dict[str, float] = field(default_factory=dict)
+    sequences: list[Sequence] = field(default_factory=list)
+    held: list[Sequence] = field(default_factory=list)
+    runs: Runs | None = None
+    fitted: dict[str, Fitted] = field(default_factory=dict)
+    loc: Localization | None = None
+    ood: dict[str, Localization] = field(default_factory=dict)
+    closed_loop: dict | None = None
+    stress: dict | None = None
+
+    def timed(self, name: str, fn: Callable[[], None]) -> Callable[[], None]:
+        def step() -> None:
+            t0 = time.perf_counter()
+            fn()
+            self.stages[name] = time.perf_counter() - t0
+        return step
+
+    def make_data(self) -> None:
+        cfg = self.cfg
+        if self.foreign:
+            self.log(f"data: {self.data} (read only: made elsewhere with this plan, seed and configuration)")
+        else:
+            gen = generate(self.data, self.scenes, self.plan, cfg.generation, cfg.seed, workers=cfg.workers,
+                           header={"created_by": CREATED_BY}, progress=lambda it, total: self.wrap(it, total=total, desc="generate"))
+            self.log(f"data: {self.data} ({gen.scenarios} scenarios, {gen.generated} generated, {gen.frames} frames)")
+        self.sequences = open_dataset(self.data)
+        self.held = [s for s in self.sequences if s.split in HELD_OUT]
+        self.runs = Runs(self.out / "runs", self.sequences, data_fingerprint(self.data), self.reuse, self.wrap, self.log)
+
+    def fit(self, name: str, tcfg: TrainConfig) -> Callable[[], None]:
+        def step() -> None:
+            self.fitted[name] = self.runs.fit(name, tcfg)
+            self.stages[f"train_{name}_s"] = self.fitted[name].seconds
+        return step
+
+    def localize(self) -> None:
+        proposed = self.fitted["proposed"]
+        self.loc = localize(proposed.model, proposed.config, self.held, self.cfg, self.wrap)
+
+    def out_of_distribution(self) -> None:
+        # every family's held-out scenarios, in data directories the bench owns
+        cfg, proposed = self.cfg, self.fitted["proposed"]
+        plan = [PlannedScenario(i, EGO_KINDS[i % 2], "eval") for i in range(cfg.ood_scenarios)]
+        for name in cfg.ood_families:
+            where = self.out / "data_ood" / name
+            generate(where, {name: builtin_family(name)}, plan, cfg.generation, cfg.seed, workers=cfg.workers,
+                     header={"created_by": CREATED_BY},
+                     progress=lambda it, total: self.wrap(it, total=total, desc=f"generate {name}"))
+            self.ood[name] = localize(proposed.model, proposed.config, open_dataset(where), cfg,
+                                      lambda it, total, desc: self.wrap(it, total=total, desc=f"{name} {desc}"))
+
+    def run_closed_loop(self) -> None:
+        # the bench's own simulation, camera, sampler, tracer and scoring, so that the loop sees what
+        # the tables score; every hidden pedestrian crosses (a conflict with the ego)
+        cfg = self.cfg
+        env = dataclasses.replace(ClosedLoopConfig().env, simulation=cfg.generation.simulation, camera=cfg.generation.camera,
+                                  sampler=dataclasses.replace(cfg.generation.sampler, crossing_share=1.0))
+        loop = ClosedLoopConfig(speeds_kmh=cfg.closed_loop_speeds_kmh, scenarios=cfg.closed_loop_scenarios, seed=cfg.seed,
+                                gate=cfg.gate, min_points=cfg.min_points, tracer=cfg.tracer, env=env)
+        self.closed_loop = run_closed_loop(self.out / "runs" / "proposed", self.out, loop, progress=self.wrap)
+
+    def run_stress(self) -> None:
+        from ..sweep import SweepConfig, run_sweep
+
+        cfg, st = self.cfg, self.cfg.stress
+        generation = dataclasses.replace(cfg.generation, sampler=dataclasses.replace(cfg.generation.sampler, conflict=st.conflict))
+        sweep = SweepConfig(**dataclasses.asdict(st.growth()), seed=cfg.seed, workers=cfg.workers, generation=generation,
+                            bench=cfg)
+        self.stress = run_sweep("ego_speed", list(st.speeds_kmh), self.out / "runs" / "proposed", self.out / "stress", sweep,
+                                family=st.families,
+                                progress=lambda it, total, desc: self.wrap(it, total=total, desc=f"stress {desc}"), log=self.log)
+
+    def steps(self) -> list[tuple[str, Callable[[], None]]]:
+        """The stages this configuration holds, in order."""
+        cfg = self.cfg
+        steps = [("generate", self.timed("generate_s", self.make_data)),
+                 *((name, self.fit(name, tcfg)) for name, tcfg in training_runs(cfg).items()),
+                 ("localize", self.timed("localize_s", self.localize))]
+        if cfg.ood_scenarios and cfg.ood_families:
+            steps.append(("ood", self.timed("ood_s", self.out_of_distribution)))
+        if cfg.closed_loop_scenarios:
+            steps.append(("closed_loop", self.timed("closed_loop_s", self.run_closed_loop)))
+        if cfg.stress.scenarios:
+            steps.append(("stress", self.timed("stress_s", self.run_stress)))
+        return steps
+
+    def figures(self) -> list[str]:
+        """The Fig. 4-style pictures of the first held-out frames of each ego condition."""
+        names = []
+        held, bev = self.held, self.fitted["proposed"].config.data.bev
+        for ego in EGO_KINDS:
+            for f in [f for f in self.loc.frames if held[f.seq].ego == ego][: self.cfg.figure_frames]:
+                path = self.out / f"fig4_{ego}_{held[f.seq].name.removesuffix('.npz')}_frame{f.k:03d}.png"
+                draw_frame(path, f, bev, f"ego-{ego}, {held[f.seq].layout}, {held[f.seq].name} frame {f.k}")
+                names.append(path.name)
+        return names
+
+
 def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None, progress: Callable | None = None, log=print,
               reuse: bool = False) -> dict:
     """The whole evaluation; returns the summary (also written to ``out/summary.json``).
@@ -99,112 +232,25 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
     data = Path(data) if data is not None else out / "data"
     scenes = load_scenes()
     plan = split_plan(cfg.scenarios, cfg.held_out_layouts)
-    frames_per = round(cfg.generation.sampler.duration * cfg.generation.simulation.radar.frame_rate_hz)
-    held_frames = frames_per * sum(p.split in HELD_OUT for p in plan)
     manifest = read_manifest(data, require_complete=False) if (data / MANIFEST).exists() else None
     foreign = manifest is not None and manifest.get("created_by") != CREATED_BY
     if foreign:
         check_dataset(data, scenes, plan, cfg.generation, cfg.seed)
-    existing = len(manifest["scenarios"]) if manifest is not None else 0
     out.mkdir(parents=True, exist_ok=True)
-    runs = training_runs(cfg)
-    extra_frames = frames_per * cfg.ood_scenarios * len(cfg.ood_families) + _STRESS_FRAMES * cfg.stress.scenarios * len(cfg.stress.speeds_kmh)
-    minutes = estimate_minutes(cfg, frames_per * len(plan), held_frames, frames_per * max(0, len(plan) - existing), extra_frames)
-    log(f"nlos bench: {len(plan)} scenarios ({sum(p.split in HELD_OUT for p in plan)} held out) -> {len(runs)} trainings "
-        f"(the fusion model, 2 learned baselines, {len(runs) - 3} ablations) -> localization with the tracer and 3 other "
-        f"localizers{f' -> {cfg.ood_scenarios} scenarios of each of {len(cfg.ood_families)} junction families' if cfg.ood_scenarios else ''}"
-        f"{f' -> closed loop: {cfg.closed_loop_scenarios} scenarios at each of {len(cfg.closed_loop_speeds_kmh)} speeds' if cfg.closed_loop_scenarios else ''}"
-        f"{f' -> stress test: {cfg.stress.conflict.kind} conflicts at {len(cfg.stress.speeds_kmh)} ego speeds' if cfg.stress.scenarios else ''} -> "
-        f"tables; roughly {minutes:.0f} min on a quiet 2-core machine{' (less with --reuse)' if reuse else ''}. "
-        f"Data: {data}; runs: {out / 'runs'}; results: {out}")
-
-    stages: dict[str, float] = {}
-    state: dict = {}
-
-    def timed(name: str, fn: Callable) -> Callable[[], None]:
-        def step() -> None:
-            t0 = time.perf_counter()
-            fn()
-            stages[name] = time.perf_counter() - t0
-        return step
-
-    def make_data() -> None:
-        if foreign:
-            log(f"data: {data} (read only: made elsewhere with this plan, seed and configuration)")
-        else:
-            gen = generate(data, scenes, plan, cfg.generation, cfg.seed, workers=cfg.workers, header={"created_by": CREATED_BY},
-                           progress=lambda it, total: wrap(it, total=total, desc="generate"))
-            log(f"data: {data} ({gen.scenarios} scenarios, {gen.generated} generated, {gen.frames} frames)")
-        state["sequences"] = sequences = open_dataset(data)
-        state["held"] = [s for s in sequences if s.split in HELD_OUT]
-        state["runs"] = Runs(out / "runs", sequences, data_fingerprint(data), reuse, wrap, log)
-
-    fitted: dict[str, Fitted] = {}
-
-    def fit(name: str, tcfg: TrainConfig) -> Callable[[], None]:
-        def step() -> None:
-            fitted[name] = state["runs"].fit(name, tcfg)
-            stages[f"train_{name}_s"] = fitted[name].seconds
-        return step
-
-    def run_localization() -> None:
-        state["loc"] = localize(fitted["proposed"].model, fitted["proposed"].config, state["held"], cfg, wrap)
-
-    def out_of_distribution() -> None:
-        # every family's held-out scenarios, in data directories the bench owns
-        state["ood"] = {}
-        plan = [PlannedScenario(i, EGO_KINDS[i % 2], "eval") for i in range(cfg.ood_scenarios)]
-        for name in cfg.ood_families:
-            where = out / "data_ood" / name
-            generate(where, {name: builtin_family(name)}, plan, cfg.generation, cfg.seed, workers=cfg.workers,
-                     header={"created_by": CREATED_BY}, progress=lambda it, total: wrap(it, total=total, desc=f"generate {name}"))
-            state["ood"][name] = localize(fitted["proposed"].model, fitted["proposed"].config, open_dataset(where), cfg,
-                                          lambda it, total, desc: wrap(it, total=total, desc=f"{name} {desc}"))
-
-    def closed_loop() -> None:
-        # the bench's own simulation, camera, sampler, tracer and scoring, so that the loop sees what
-        # the tables score; every hidden pedestrian crosses (a conflict with the ego)
-        env = dataclasses.replace(ClosedLoopConfig().env, simulation=cfg.generation.simulation, camera=cfg.generation.camera,
-                                  sampler=dataclasses.replace(cfg.generation.sampler, crossing_share=1.0))
-        loop = ClosedLoopConfig(speeds_kmh=cfg.closed_loop_speeds_kmh, scenarios=cfg.closed_loop_scenarios, seed=cfg.seed,
-                                gate=cfg.gate, min_points=cfg.min_points, tracer=cfg.tracer, env=env)
-        state["closed_loop"] = run_closed_loop(out / "runs" / "proposed", out, loop, progress=wrap)
-
-    def stress() -> None:
-        from ..sweep import SweepConfig, run_sweep
-
-        st = cfg.stress
-        sampler = dataclasses.replace(cfg.generation.sampler, conflict=st.conflict)
-        sweep = SweepConfig(**dataclasses.asdict(st.growth()), seed=cfg.seed, workers=cfg.workers, generation=dataclasses.replace(cfg.generation, sampler=sampler),
-                            bench=cfg)
-        state["stress"] = run_sweep("ego_speed", list(st.speeds_kmh), out / "runs" / "proposed", out / "stress", sweep,
-                                    family=st.families, progress=lambda it, total, desc: wrap(it, total=total, desc=f"stress {desc}"),
-                                    log=log)
-
-    steps = [("generate", timed("generate_s", make_data)), *((name, fit(name, tcfg)) for name, tcfg in runs.items()),
-             ("localize", timed("localize_s", run_localization))]
-    if cfg.ood_scenarios and cfg.ood_families:
-        steps.append(("ood", timed("ood_s", out_of_distribution)))
-    if cfg.closed_loop_scenarios:
-        steps.append(("closed_loop", timed("closed_loop_s", closed_loop)))
-    if cfg.stress.scenarios:
-        steps.append(("stress", timed("stress_s", stress)))
+    log(_announce(cfg, plan, len(manifest["scenarios"]) if manifest is not None else 0, data, out, reuse))
+    bench = _Bench(out, cfg, data, scenes, plan, foreign, reuse, wrap, log)
+    steps = bench.steps()
     for _, step in wrap(steps, total=len(steps), desc="bench (stages)"):
         step()
 
-    held, loc, proposed = state["held"], state["loc"], fitted["proposed"]
-    figures = []
-    for ego in EGO_KINDS:
-        for f in [f for f in loc.frames if held[f.seq].ego == ego][: cfg.figure_frames]:
-            path = out / f"fig4_{ego}_{held[f.seq].name.removesuffix('.npz')}_frame{f.k:03d}.png"
-            draw_frame(path, f, proposed.config.data.bev, f"ego-{ego}, {held[f.seq].layout}, {held[f.seq].name} frame {f.k}")
-            figures.append(path.name)
-    points = {name: fitted[name].held_out for name in ("proposed", "pointnet2", "point_transformer")}
-    ablations = {name.removeprefix("ablation_"): f.held_out for name, f in fitted.items() if name.startswith("ablation_")}
-    quality = realism_report(seq.recording() for seq in state["sequences"])
-    write_tables(out, cfg, points, loc, ablations, quality, state.get("ood", {}), state.get("closed_loop"), state.get("stress"))
-    stages["total_s"] = time.perf_counter() - t_start
+    figures = bench.figures()
+    points = {name: bench.fitted[name].held_out for name in ("proposed", "pointnet2", "point_transformer")}
+    ablations = {name.removeprefix("ablation_"): f.held_out for name, f in bench.fitted.items() if name.startswith("ablation_")}
+    quality = realism_report(seq.recording() for seq in bench.sequences)
+    write_tables(out, cfg, points, bench.loc, ablations, quality, bench.ood, bench.closed_loop, bench.stress)
+    bench.stages["total_s"] = time.perf_counter() - t_start
+    proposed = bench.fitted["proposed"]
     result = summary(cfg, data, points, {"params": proposed.params, "macs_per_frame": proposed.macs_per_frame},
-                     loc, ablations, quality, figures, stages, state.get("ood", {}), state.get("closed_loop"), state.get("stress"))
+                     bench.loc, ablations, quality, figures, bench.stages, bench.ood, bench.closed_loop, bench.stress)
     (out / "summary.json").write_text(json.dumps(result, indent=1) + "\n")
     return result

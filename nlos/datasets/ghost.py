@@ -333,34 +333,9 @@ def _read_file(path: Path, config: GhostConfig) -> Sequence:
     scale, unit = _time_scale(raw_times, config.time_unit, where)
     time = raw_times * scale
 
-    mounts = np.array([RADAR_MOUNTS[s] for s in SENSORS])[sensor]  # N x [x, y, z, yaw]
-    residual = None
-    if "r_sc" in radar.dtype.names and "phi_sc" in radar.dtype.names:
-        r = _column(radar, "r_sc", _NUM, where)[order]
-        azimuth = mounts[:, 3] + _column(radar, "phi_sc", _NUM, where)[order]
-        residual = float(np.max(np.hypot(mounts[:, 0] + r * np.cos(azimuth) - x,
-                                         mounts[:, 1] + r * np.sin(azimuth) - y)))
-        if config.mount_tolerance_m is not None and residual > config.mount_tolerance_m:
-            raise DatasetError(f"{where} columns 'x_cc', 'y_cc' differ from 'r_sc', 'phi_sc' through the "
-                               f"documented sensor mounts by up to {residual:.3f} m; expected at most "
-                               f"{config.mount_tolerance_m} m")
-
-    lidar_where = f"{path}: dataset 'lidar'"
-    lidar_xyz, version = _lidar_car_frame(lidar, lidar_where)
-    lidar_time = _column(lidar, "timestamp", _NUM, lidar_where, finite=False).astype(np.float64) * scale
-    finite = np.isfinite(lidar_xyz).all(axis=1) & np.isfinite(lidar_time)
-    if config.lidar_max_dt_s is not None:
-        max_dt = config.lidar_max_dt_s
-    else:
-        max_dt = 0.5 * float(np.median(np.diff(time))) if len(time) > 1 else np.inf
-    k, near = _align_lidar(time, lidar_time[finite], max_dt)
-    lidar_rows = np.flatnonzero(finite)[near]
-    lidar_order = np.argsort(k[near], kind="stable")
-    lidar_counts = np.bincount(k[near], minlength=len(time))
-
-    ignored = dict(zip(CATEGORIES, np.bincount(cat[labels == -1], minlength=len(CATEGORIES)).tolist()))
-    ignored["lidar_nonfinite"] = int((~finite).sum())
-    ignored["lidar_unmatched"] = int((~near).sum())
+    residual = _mount_residual(radar, order, sensor, x, y, config, where)
+    lidar_points, lidar_offsets, version, max_dt, skipped = _lidar_scans(lidar, time, scale, config, f"{path}: dataset 'lidar'")
+    ignored = dict(zip(CATEGORIES, np.bincount(cat[labels == -1], minlength=len(CATEGORIES)).tolist())) | skipped
     extra = {
         "ignored": ignored,
         "version": version,
@@ -390,9 +365,45 @@ def _read_file(path: Path, config: GhostConfig) -> Sequence:
         name=path.name, ego=None, split=split, layout=layout, time=time, offsets=offsets,
         points=np.column_stack([x, y, config.doppler_sign * vr, amp]), labels=labels,
         odometry=None, pose=None, radar_mount=np.zeros(3), radar_height=config.radar_height_m,
-        lidar_offsets=np.concatenate([[0], np.cumsum(lidar_counts)]).astype(np.int64),
-        lidar_points=lidar_xyz[lidar_rows][lidar_order], extra=extra,
+        lidar_offsets=lidar_offsets, lidar_points=lidar_points, extra=extra,
     )
+
+
+def _mount_residual(radar: np.ndarray, order: np.ndarray, sensor: np.ndarray, x: np.ndarray, y: np.ndarray,
+                    config: GhostConfig, where: str) -> float | None:
+    """How far (m) the car-frame points lie from their sensor-frame range and azimuth taken
+    through the documented mounts (None: the file has no sensor-frame columns); more than
+    ``config.mount_tolerance_m`` is an error."""
+    if "r_sc" not in radar.dtype.names or "phi_sc" not in radar.dtype.names:
+        return None
+    mounts = np.array([RADAR_MOUNTS[s] for s in SENSORS])[sensor]  # N x [x, y, z, yaw]
+    r = _column(radar, "r_sc", _NUM, where)[order]
+    azimuth = mounts[:, 3] + _column(radar, "phi_sc", _NUM, where)[order]
+    residual = float(np.max(np.hypot(mounts[:, 0] + r * np.cos(azimuth) - x, mounts[:, 1] + r * np.sin(azimuth) - y)))
+    if config.mount_tolerance_m is not None and residual > config.mount_tolerance_m:
+        raise DatasetError(f"{where} columns 'x_cc', 'y_cc' differ from 'r_sc', 'phi_sc' through the "
+                           f"documented sensor mounts by up to {residual:.3f} m; expected at most "
+                           f"{config.mount_tolerance_m} m")
+    return residual
+
+
+def _lidar_scans(lidar: np.ndarray, time: np.ndarray, scale: float, config: GhostConfig,
+                 where: str) -> tuple[np.ndarray, np.ndarray, str, float, dict[str, int]]:
+    """The lidar points (car frame) of each radar frame time and their offsets, the file's
+    version, the largest time offset matched (s) and the points left out by reason."""
+    xyz, version = _lidar_car_frame(lidar, where)
+    stamp = _column(lidar, "timestamp", _NUM, where, finite=False).astype(np.float64) * scale
+    finite = np.isfinite(xyz).all(axis=1) & np.isfinite(stamp)
+    if config.lidar_max_dt_s is not None:
+        max_dt = config.lidar_max_dt_s
+    else:
+        max_dt = 0.5 * float(np.median(np.diff(time))) if len(time) > 1 else np.inf
+    k, near = _align_lidar(time, stamp[finite], max_dt)
+    rows = np.flatnonzero(finite)[near]
+    counts = np.bincount(k[near], minlength=len(time))
+    points = xyz[rows][np.argsort(k[near], kind="stable")]
+    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    return points, offsets, version, max_dt, {"lidar_nonfinite": int((~finite).sum()), "lidar_unmatched": int((~near).sum())}
 
 
 def read_ghost(path: str | Path, config: GhostConfig | None = None) -> list[Sequence]:

@@ -11,14 +11,12 @@ lists the driver layouts read and how each was checked.
 
 from __future__ import annotations
 
-import io
 import re
 import sqlite3
 import struct
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
@@ -33,14 +31,11 @@ from sim.schema import FieldError, Schema, spec
 
 from .base import Sequence
 from .ragged import group_by_window, ranges
+from .ros_messages import COMPRESSED_IMAGE, IMAGE, ODOMETRY, POINTCLOUD2, deserialize, message_points, read_images
 
 __all__ = ["BagWarning", "HeaderStampError", "INTENSITY_UNITS", "RADARSCAN_MSG", "RadarTopic", "RosbagConfig",
            "read_rosbag"]
 
-POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
-IMAGE = "sensor_msgs/msg/Image"
-COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
-ODOMETRY = "nav_msgs/msg/Odometry"
 # radar-lab ti_mmwave_rospkg msg/RadarScan.msg (forks keep the fields, some rename the package);
 # registered for bags that carry no message definitions (ROS2 before Iron)
 RADARSCAN_MSG = """std_msgs/Header header
@@ -61,11 +56,6 @@ INTENSITY_UNITS = {"snr_db": "SNR (dB): snr / 10, mmWave SDK 3 and later",
 # the drivers' radar topic names across forks: .../radar_scan_pcl or .../radar_scan, maybe numbered
 _DRIVER_TOPIC = re.compile(r"(?:^|/)(radar_scan(?:_pcl)?)(?:_\d+)?$")
 
-# sensor_msgs/PointField datatype constants -> numpy type codes
-_POINT_TYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
-# sensor_msgs/Image encodings: channels per pixel and the channel order that gives RGB
-_ENCODINGS = {"rgb8": (3, [0, 1, 2]), "bgr8": (3, [2, 1, 0]), "rgba8": (4, [0, 1, 2]),
-              "bgra8": (4, [2, 1, 0]), "mono8": (1, [0, 0, 0])}
 # what rosbags and its storage back ends raise for damaged bags
 _BAG_ERRORS = (AnyReaderError, Reader1Error, Reader2Error, SerdeError, sqlite3.Error, OSError, struct.error)
 
@@ -290,7 +280,7 @@ def _read_open(reader: AnyReader, path: Path, config: RosbagConfig) -> Sequence:
         if role == "camera" and config.stamp == "bag":
             side[role][1].append(t_bag)
             continue
-        msg = _deserialize(reader, raw, conn, path)
+        msg = deserialize(reader, raw, conn, path)
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if role is not None:
             side[role][0].append(stamp)
@@ -302,7 +292,7 @@ def _read_open(reader: AnyReader, path: Path, config: RosbagConfig) -> Sequence:
                 side[role][2].append([p.x, p.y, yaw, np.hypot(v.x, v.y)])
         for s in streams:
             if s.topic == conn.topic and s.frame_id in (None, msg.header.frame_id):
-                block, missing = _points(msg, conn.msgtype, fields, path, conn.topic)
+                block, missing = message_points(msg, conn.msgtype, fields, path, conn.topic)
                 s.header_ns.append(stamp)
                 s.bag_ns.append(t_bag)
                 s.frame_ids.append(msg.header.frame_id)
@@ -467,30 +457,7 @@ def _match_side(seq: Sequence, time_ns: np.ndarray, reader: AnyReader, side: dic
         seq.extra["unmatched"]["camera"] = int((~valid).sum())
         seq.extra["image_valid"] = valid
         if valid.any():
-            seq.images = _read_images(reader, reader.topics[topics["camera"]].connections, match, path)
-
-
-def _deserialize(reader: AnyReader, raw: bytes, conn: Any, path: Path) -> Any:
-    try:
-        return reader.deserialize(raw, conn.msgtype)
-    except (AnyReaderError, SerdeError, IndexError, ValueError, struct.error) as err:
-        raise DatasetError(f"{path}: topic {conn.topic!r}: a {conn.msgtype} message does not deserialize: "
-                           f"{err}") from err
-
-
-def _points(msg: Any, msgtype: str, names: tuple[str, ...], path: Path, topic: str) -> tuple[np.ndarray, set[str]]:
-    """(n, 4) float64 ``names`` of a message (a PointCloud2's points, or one RadarScan detection)
-    and which of the value names (doppler, strength) it lacks: those columns are NaN."""
-    if msgtype == POINTCLOUD2:
-        return _decode_cloud(msg, names, path, topic)
-    values, missing = [], set()
-    for i, name in enumerate(names):
-        if not hasattr(msg, name):
-            if i < 2:
-                raise DatasetError(f"{path}: topic {topic!r}: {msgtype} has no member {name!r}")
-            missing.add(name)
-        values.append(float(getattr(msg, name, np.nan)))
-    return np.array([values]), missing
+            seq.images = read_images(reader, reader.topics[topics["camera"]].connections, match, path)
 
 
 def _nearest(times: list[int], query: np.ndarray, tolerance: int) -> np.ndarray:
@@ -504,86 +471,3 @@ def _nearest(times: list[int], query: np.ndarray, tolerance: int) -> np.ndarray:
     lo, hi = np.clip(j - 1, 0, len(t) - 1), np.clip(j, 0, len(t) - 1)
     best = np.where(np.abs(t[hi] - query) < np.abs(query - t[lo]), hi, lo)
     return np.where(np.abs(t[best] - query) <= tolerance, order[best], -1)
-
-
-
-
-def _decode_cloud(msg: Any, names: tuple[str, ...], path: Path, topic: str) -> tuple[np.ndarray, set[str]]:
-    """Columns ``names`` of a PointCloud2 message as (n, len(names)) float64, without a loop, and
-    the value names (all but the first two) it lacks: those columns are NaN."""
-    present = {f.name: f for f in msg.fields}
-    endian = ">" if msg.is_bigendian else "<"
-    formats, offsets, columns, missing = [], [], [], set()
-    for i, name in enumerate(names):
-        if name not in present:
-            if i >= 2:
-                missing.add(name)
-                continue
-            raise DatasetError(f"{path}: topic {topic!r}: PointCloud2 has no field {name!r} "
-                               f"(fields: {', '.join(present) or 'none'})")
-        f = present[name]
-        if f.datatype not in _POINT_TYPES:
-            raise DatasetError(f"{path}: topic {topic!r}: field {name!r} has PointField datatype {f.datatype}; "
-                               "expected 1-8")
-        code = np.dtype(endian + _POINT_TYPES[f.datatype])
-        if f.offset + code.itemsize > msg.point_step:
-            raise DatasetError(f"{path}: topic {topic!r}: field {name!r} at offset {f.offset} overruns "
-                               f"point_step {msg.point_step}")
-        formats.append(code)
-        offsets.append(f.offset)
-        columns.append(i)
-    n_row = msg.width * msg.point_step
-    out = np.full((msg.width * msg.height, len(names)), np.nan)
-    if not len(out):
-        return out, missing
-    if msg.row_step < n_row or len(msg.data) < msg.height * msg.row_step:
-        raise DatasetError(f"{path}: topic {topic!r}: PointCloud2 data of {len(msg.data)} bytes is shorter than "
-                           f"height {msg.height} x row_step {msg.row_step} "
-                           f"(row_step >= width {msg.width} x point_step {msg.point_step})")
-    # positional names: one field may serve two columns
-    dtype = np.dtype({"names": [f"c{i}" for i in columns], "formats": formats, "offsets": offsets,
-                      "itemsize": msg.point_step})
-    # rows may carry padding beyond width x point_step
-    rows = msg.data[: msg.height * msg.row_step].reshape(msg.height, msg.row_step)[:, :n_row]
-    rec = np.ascontiguousarray(rows).view(dtype).reshape(-1)
-    for i in columns:
-        out[:, i] = rec[f"c{i}"]
-    return out, missing
-
-
-def _read_images(reader: AnyReader, connections: list, wanted: np.ndarray, path: Path) -> np.ndarray:
-    """(F, H, W, 3) uint8 RGB: camera message ``wanted[k]`` (recording order) for frame k, zeros
-    where -1; each message is decoded once, in a second pass so that the bag's images are never
-    all in memory."""
-    needed = set(wanted[wanted >= 0].tolist())
-    decoded: dict[int, np.ndarray] = {}
-    for i, (conn, _, raw) in enumerate(reader.messages(connections=connections)):
-        if i in needed:
-            decoded[i] = _decode_image(_deserialize(reader, raw, conn, path), conn, path)
-    shapes = {img.shape for img in decoded.values()}
-    if len(shapes) > 1:
-        raise DatasetError(f"{path}: topic {connections[0].topic!r}: images of different sizes {sorted(shapes)}; "
-                           "expected one size")
-    shape = shapes.pop()
-    return np.stack([decoded[i] if i >= 0 else np.zeros(shape, dtype=np.uint8) for i in wanted.tolist()])
-
-
-def _decode_image(msg: Any, conn: Any, path: Path) -> np.ndarray:
-    """(H, W, 3) uint8 RGB of an Image or CompressedImage message."""
-    where = f"{path}: topic {conn.topic!r}"
-    if conn.msgtype == COMPRESSED_IMAGE:
-        from PIL import Image, UnidentifiedImageError
-
-        try:
-            with Image.open(io.BytesIO(msg.data.tobytes())) as im:
-                return np.asarray(im.convert("RGB"), dtype=np.uint8)
-        except (OSError, UnidentifiedImageError) as err:
-            raise DatasetError(f"{where}: CompressedImage ({msg.format!r}) does not decode: {err}") from err
-    if msg.encoding.lower() not in _ENCODINGS:
-        raise DatasetError(f"{where}: Image encoding {msg.encoding!r}; expected one of {', '.join(_ENCODINGS)}")
-    channels, rgb = _ENCODINGS[msg.encoding.lower()]
-    if msg.step < msg.width * channels or len(msg.data) < msg.height * msg.step:
-        raise DatasetError(f"{where}: Image data of {len(msg.data)} bytes is shorter than height {msg.height} x "
-                           f"step {msg.step} (step >= width {msg.width} x {channels} bytes)")
-    pixels = msg.data[: msg.height * msg.step].reshape(msg.height, msg.step)[:, : msg.width * channels]
-    return np.ascontiguousarray(pixels.reshape(msg.height, msg.width, channels)[:, :, rgb])
