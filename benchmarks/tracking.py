@@ -40,7 +40,7 @@ from nlos.bench.localize import localized_frames  # noqa: E402
 from nlos.bench.runs import data_fingerprint  # noqa: E402
 from nlos.checkpoint import RunDir  # noqa: E402
 from nlos.datasets import open_dataset  # noqa: E402
-from nlos.labels import radar_poses  # noqa: E402
+from sim.poses import sensor_poses  # noqa: E402
 from nlos.metrics import LocalizationScore, TrackScore, recall_lift  # noqa: E402
 from nlos.tracking import Tracker, TrackerConfig  # noqa: E402
 from nlos.train import HELD_OUT, load_run  # noqa: E402
@@ -109,7 +109,7 @@ def evaluate(frames: list[Frame], sequences, gate: float, tracker_cfg: TrackerCo
         if f.seq != current:
             current, tracker = f.seq, Tracker(tracker_cfg)
             # the ego moves by its odometry, as the data pipeline compensates it; none: standing still
-            odometry = radar_poses(seq.odometry, seq.radar_mount) if seq.odometry is not None else np.zeros((seq.n_frames, 3))
+            odometry = sensor_poses(seq.odometry, seq.radar_mount) if seq.odometry is not None else np.zeros((seq.n_frames, 3))
         pose = odometry[f.k]
         t0 = time.perf_counter()
         tracks = tracker.step(float(seq.time[f.k]), pose, f.position, f.source)

@@ -42,7 +42,7 @@ from nlos.bench.localize import localize  # noqa: E402
 from nlos.tables import jsonable  # noqa: E402
 from nlos.bev import BevConfig  # noqa: E402
 from nlos.checkpoint import RunDir, load_checkpoint  # noqa: E402
-from nlos.datasets import Sequence, open_dataset  # noqa: E402
+from nlos.datasets import Recording, open_dataset  # noqa: E402
 from nlos.finetune import InitConfig  # noqa: E402
 from nlos.metrics import point_metrics  # noqa: E402
 from nlos.train import HELD_OUT, QUICK, TRAIN_SPLITS, TrainConfig, load_run, train  # noqa: E402
@@ -102,7 +102,7 @@ def _bars(it, total, desc):
     return tqdm(it, total=total, desc=desc, leave=False)
 
 
-def score(model: torch.nn.Module, cfg: TrainConfig, held: list[Sequence]) -> dict:
+def score(model: torch.nn.Module, cfg: TrainConfig, held: list[Recording]) -> dict:
     """Point metrics and the tracer's localization on every frame of the held-out target scenarios."""
     loc = localize(model, cfg, held, QUICK_BENCH, _bars)
     points = point_metrics(sum(cm for _, cm in loc.confusions.values()))
@@ -198,7 +198,7 @@ def main() -> None:
                                           ("target", target_scenes, args.target_scenarios, True, 1)):
         generate(data_root / name, scenes, split_plan(n, tuple(sorted(scenes))), generation(args.duration, target), seed=seed,
                  workers=args.workers, force=True,
-                 progress=lambda it, total, name=name: tqdm(it, total=total, desc=f"{name} scenarios", unit="scenario"))
+                 progress=lambda it, total, desc, name=name: tqdm(it, total=total, desc=f"{name} scenarios", unit="scenario"))
     seconds["generation"] = time.perf_counter() - t
     source_seqs = open_dataset(data_root / "source")
     target = open_dataset(data_root / "target")

@@ -1,7 +1,7 @@
 """Reflection-aware NLOS pedestrian localization: the method, its baselines and the CLI.
 
 The chain: :func:`open_dataset` (simulated, Radar Ghost, RadarScenes or ROS bag recordings, one
-:class:`Sequence` each) -> ``nlos.train.train`` (the fusion model of :func:`build_model`, or a learned
+:class:`Recording` each) -> ``nlos.train.train`` (the fusion model of :func:`build_model`, or a learned
 baseline) -> per frame, the model's point classes and surface map (:func:`predict`) -> a
 :class:`Localizer`, the physics-guided tracer (:class:`Proposed`: LOS clusters and mirrored NLOS
 estimates, radar frame; :func:`locate` runs both stages) ->
@@ -31,7 +31,7 @@ __version__ = "0.1.0"
 
 #: Public names and the module that defines each.
 _EXPORTS = {
-    "open_dataset": "nlos.datasets", "Sequence": "nlos.datasets",
+    "open_dataset": "nlos.datasets", "Recording": "nlos.datasets",
     "TrainConfig": "nlos.train", "QUICK": "nlos.train", "load_run": "nlos.train",
     "evaluate_model": "nlos.train",
     "build_model": "nlos.models", "FusionModel": "nlos.models", "ModelConfig": "nlos.models",

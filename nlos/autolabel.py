@@ -22,13 +22,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.geometry import crosses_any, first_crossing, mirror, to_local
+from sim.poses import Mount, pose_velocity, sensor_poses
 from sim.raytrace import Tracer
 from sim.scene import SceneSpec, WallSpec
 from sim.meshing import build_scene
 from sim.schema import Schema, spec
 
-from .datasets.base import Sequence
-from .labels import radar_poses, radar_velocity
+from .datasets.base import Recording
 from .walls import WallFit, facing_normals, fit_walls
 
 __all__ = ["AutolabelConfig", "extract_walls", "segment_distance", "label_frame", "label_sequence", "is_nlos"]
@@ -150,7 +150,7 @@ def label_frame(
     return labels
 
 
-def label_sequence(seq: Sequence, cfg: AutolabelConfig = AutolabelConfig()) -> tuple[np.ndarray, np.ndarray]:
+def label_sequence(seq: Recording, cfg: AutolabelConfig = AutolabelConfig()) -> tuple[np.ndarray, np.ndarray]:
     """Labels (N,) of every radar point of a sequence and a mask (N,) of the labelled ones.
 
     Frames with a lidar scan get walls from that scan and are labelled; the others keep -1. The
@@ -170,8 +170,8 @@ def label_sequence(seq: Sequence, cfg: AutolabelConfig = AutolabelConfig()) -> t
     else:
         sensor, mounts = np.zeros(len(seq.points), dtype=np.int64), np.zeros((1, 3))
     # each radar's own trajectory, so its velocity includes the lever arm of the car's yaw rate
-    radar = radar_poses(ego, seq.radar_mount)
-    tracks = [radar_poses(radar, m) for m in mounts]
+    radar = sensor_poses(ego, seq.radar_mount)
+    tracks = [sensor_poses(radar, Mount(m[0], m[1], yaw=m[2])) for m in mounts]
     for k in np.nonzero(np.diff(seq.lidar_offsets) > 0)[0]:
         sl = seq.frame(k)
         walls = extract_walls(seq.lidar_points[seq.lidar_offsets[k]:seq.lidar_offsets[k + 1]], cfg)
@@ -182,6 +182,6 @@ def label_sequence(seq: Sequence, cfg: AutolabelConfig = AutolabelConfig()) -> t
             mine = sensor[sl] == s
             at, yaw, track = mounts[s, :2], mounts[s, 2], tracks[s]
             labels[sl.start + np.nonzero(mine)[0]] = label_frame(
-                to_local(pts[mine, :2], at, yaw), pts[mine, 2], radar_velocity(track, int(k), seq.time),
+                to_local(pts[mine, :2], at, yaw), pts[mine, 2], pose_velocity(track, int(k), seq.time),
                 to_local(walls.reshape(-1, 2), at, yaw).reshape(-1, 4), to_local(world, track[k, :2], track[k, 2]), cfg)
     return labels, labels >= 0

@@ -39,15 +39,16 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch
 
-from sim.camera import CameraConfig, extrinsics, pose_matrix
+from sim.camera import CameraConfig, extrinsics
 from sim.driver import speed_limit
 from sim.env import EnvConfig, RadarEnv
 from sim.geometry import to_local
+from sim.poses import Mount, pose_matrix, pose_velocity, sensor_poses
+from sim.progress import Progress, silent
 from sim.labels import is_pedestrian
 from sim.provenance import git_commit, versions
 from sim.route import Route, SpeedProfile, Trajectory
@@ -57,9 +58,9 @@ from sim.schema import ConfigError, Schema, spec, to_dict
 
 from .tables import jsonable, write_table
 from .data import Sample, accumulate, camera_rays, make_sample
-from .labels import radar_poses, radar_velocity
 from .metrics import LocalizationScore, TrackScore, supported
 from .localizers import FrameInputs, Proposed, locate
+from .models import CAMERA_STRIDE
 from .tracer import SOURCE_DIRECT, Estimates, TracerConfig
 from .tracking import Footprint, Tracker, TrackerConfig, time_to_collision
 from .train import TrainConfig, load_run
@@ -102,7 +103,7 @@ class Odometer:
     """Dead reckoning of wheel-speed and yaw-rate readings (trapezoidal, per frame) from a start
     pose ``[x, y, yaw]`` (world, m, rad): the ego pose, its radar's and the distance driven (m)."""
 
-    def __init__(self, start: np.ndarray, reading: np.ndarray, radar_mount: np.ndarray):
+    def __init__(self, start: np.ndarray, reading: np.ndarray, radar_mount: Mount):
         self.pose = np.asarray(start, dtype=np.float64).copy()
         self.distance = 0.0
         self.last = np.asarray(reading, dtype=np.float64)
@@ -123,7 +124,7 @@ class Odometer:
 
     @property
     def radar_pose(self) -> np.ndarray:
-        return radar_poses(self.pose[None], self.mount)[0]
+        return sensor_poses(self.pose[None], self.mount)[0]
 
 
 class OnlineLocalizer:
@@ -137,15 +138,13 @@ class OnlineLocalizer:
         self.method = Proposed(cfg.data.bev, tracer)
         self.frames: deque = deque(maxlen=cfg.data.history)
 
-    def start(self, radar_mount: tuple[float, ...]) -> None:
-        """A new stream, from a radar mounted at ``[x, y, z, yaw_deg]`` (ego frame)."""
-        mx, my, mz, myaw = radar_mount
-        self.mount = np.array([mx, my, math.radians(myaw)])
-        self.height = float(mz)
+    def start(self, radar_mount: Mount) -> None:
+        """A new stream, from a radar at ``radar_mount`` on the ego."""
+        self.mount = radar_mount
         if self.camera is not None:
             # the camera's pose in the radar frame, from the rigid mounts of both
-            self.cam_to_radar = np.linalg.inv(pose_matrix(self.mount, self.height)) @ extrinsics(self.camera, np.zeros(3))
-            self.rays = camera_rays(self.camera, self.cam_to_radar, self.cfg.data.camera_stride, self.cfg.data.image_scale)
+            self.cam_to_radar = np.linalg.inv(pose_matrix(radar_mount.planar, radar_mount.z)) @ extrinsics(self.camera, np.zeros(3))
+            self.rays = camera_rays(self.camera, self.cam_to_radar, CAMERA_STRIDE, self.cfg.data.image_scale)
         self.frames.clear()
 
     def __call__(self, t: float, points: np.ndarray, ego_pose: np.ndarray, image: np.ndarray | None) -> Estimates:
@@ -161,7 +160,7 @@ class OnlineLocalizer:
         if len(self.frames) < 2:
             return None
         (t0, _, p0, _), (t1, _, p1, _) = self.frames[-2], self.frames[-1]
-        return radar_velocity(radar_poses(np.stack([p0, p1]), self.mount), 1, np.array([t0, t1]))
+        return pose_velocity(sensor_poses(np.stack([p0, p1]), self.mount), 1, np.array([t0, t1]))
 
     def sample(self, t: float, points: np.ndarray, ego_pose: np.ndarray, image: np.ndarray | None) -> Sample:
         """Add a new frame (as :meth:`__call__`) and return its sample: the last K frames moved
@@ -169,10 +168,9 @@ class OnlineLocalizer:
         builds one from a recording (:func:`nlos.data.accumulate`, :func:`nlos.data.make_sample`)."""
         self.frames.append((t, np.array(points[:, :4], dtype=np.float32), np.array(ego_pose, dtype=np.float64), image))
         newest_first = list(self.frames)[::-1]
-        poses = radar_poses(np.stack([f[2] for f in newest_first]), self.mount)
+        poses = sensor_poses(np.stack([f[2] for f in newest_first]), self.mount)
         pts, kept = accumulate([f[1].astype(np.float64) for f in newest_first], poses, 0)
-        period = self.cfg.data.frame_period
-        age = np.concatenate([np.full(len(f[1]), j * period) for j, (f, ok) in enumerate(zip(newest_first, kept)) if ok])
+        age = np.concatenate([np.full(len(f[1]), t - f[0]) for f, ok in zip(newest_first, kept) if ok])
         camera = {}
         if self.camera is not None:
             camera = dict(image=image, rays=self.rays, camera_origin=self.cam_to_radar[:3, 3])
@@ -241,10 +239,10 @@ def run_episode(env: RadarEnv, seed: int, policy: str, cfg: ClosedLoopConfig, lo
     footprint = Footprint(ego.length, ego.width, ego.length - ego.radar_mount[0])
     radius = sampler.pedestrian_radius
     # the odometry frame starts at the true start pose, as the recordings' odometry does
-    odo = Odometer(info["ego_pose"], obs["odometry"], np.array([ego.radar_mount[0], ego.radar_mount[1], math.radians(ego.radar_mount[3])]))
+    odo = Odometer(info["ego_pose"], obs["odometry"], ego.mount)
     tracker = Tracker(cfg.tracker) if policy in ("los_only", "nlos_aware") else None
     if localizer is not None:
-        localizer.start(ego.radar_mount)
+        localizer.start(ego.mount)
     warnings, true_ttc = [], []
     collided, impact, steps, wall, braking = False, 0.0, 0, 0.0, False
     while True:
@@ -380,14 +378,13 @@ def _plot(out: Path, summary: dict, speeds: tuple[float, ...]) -> list[str]:
 
 
 def run_closed_loop(run: str | Path | None, out: str | Path | None, cfg: ClosedLoopConfig = ClosedLoopConfig(),
-                    scenes: list | None = None, families: tuple[str, ...] = (), progress: Callable | None = None) -> dict:
+                    scenes: list | None = None, families: tuple[str, ...] = (), progress: Progress = silent) -> dict:
     """Every policy of ``cfg.policies`` over the same seeded scenarios at every speed (see the
     module docstring); the tracked policies need ``run`` (a trained run). Writes
     ``OUT/closed_loop.md``, ``.csv``, ``.json`` (the table), ``closed_loop_run.json`` (with the
     configuration, commit and versions) and one PNG per metric when ``out`` is given; returns the
     figures: per policy and metric, a value per speed (km/h), plus ``tracking`` and ``steps_per_s``
     (closed-loop steps per second of each policy, perception included)."""
-    wrap = progress or (lambda it, total, desc: it)
     git_commit()  # the code this run starts on is what its record names
     needs_model = any(p in ("los_only", "nlos_aware") for p in cfg.policies)
     if needs_model and run is None:
@@ -398,7 +395,7 @@ def run_closed_loop(run: str | Path | None, out: str | Path | None, cfg: ClosedL
     wall: dict = {p: [0.0, 0] for p in cfg.policies}
     jobs = [(j, v, p) for j, v in enumerate(cfg.speeds_kmh) for p in cfg.policies]
     scores = TrackingScores(cfg.gate)
-    for j, speed, policy in wrap(jobs, total=len(jobs), desc="closed loop"):
+    for j, speed, policy in progress(jobs, total=len(jobs), desc="closed loop"):
         tracked = policy in ("los_only", "nlos_aware")
         env = RadarEnv(scenes, families, config=_env_config(cfg.env, speed, camera and tracked))
         localizer = OnlineLocalizer(model, train_cfg, cfg.tracer, env.config.camera if camera else None) if tracked else None

@@ -18,12 +18,14 @@ from torch.utils.data import Dataset
 from sim.camera import CameraConfig, unproject
 from sim.dataset import DatasetError
 from sim.labels import Label
+from sim.poses import compensate, sensor_poses
 from sim.schema import FieldError, Schema, spec
 
 from .bev import BevConfig
-from .datasets import Sequence
+from .datasets import Recording
 from .features import POINT_FEATURES
-from .labels import compensate, local_tangents, radar_poses, splat_surface
+from .surface import local_tangents, splat_surface
+from .models import CAMERA_STRIDE
 
 __all__ = ["DataConfig", "Sample", "Batch", "FrameDataset", "collate", "camera_rays", "accumulate", "make_sample"]
 
@@ -36,9 +38,9 @@ class DataConfig(Schema):
     ``surface_future``: K_h and K_f of the pseudo ground truth; ``sigma_parallel`` >
     ``sigma_perp`` (m) its Gaussian along / across the surface; ``tangent_radius`` (m) the
     neighbourhood of the tangent estimate; ``image_scale``: the camera image is resized by this
-    factor; ``camera_stride``: pixels per camera feature cell of the lift rays (a camera model
-    checks it equals :data:`nlos.models.CAMERA_STRIDE`); ``frame_period`` (s): the age step
-    between accumulated frames.
+    factor. The lift rays are cast through the camera encoder's cells
+    (:data:`nlos.models.CAMERA_STRIDE` pixels), and a point's age is the time since its frame's
+    timestamp (s).
     """
 
     bev: BevConfig = BevConfig()
@@ -49,8 +51,6 @@ class DataConfig(Schema):
     sigma_perp: float = spec(0.15, gt=0.0, max=10.0)
     tangent_radius: float = spec(0.8, gt=0.0, max=10.0)
     image_scale: float = spec(1.0, gt=0.0, max=4.0)
-    camera_stride: int = spec(8, min=1, max=64)
-    frame_period: float = spec(0.1, gt=0.0, max=10.0)
 
     def _check(self) -> None:
         if self.sigma_parallel < self.sigma_perp:
@@ -185,7 +185,7 @@ class FrameDataset(Dataset):
     Surface maps are computed on first use and cached (float16).
     """
 
-    def __init__(self, sequences: list[Sequence], config: DataConfig, use_camera: bool = True, frame_stride: int = 1):
+    def __init__(self, sequences: list[Recording], config: DataConfig, use_camera: bool = True, frame_stride: int = 1):
         self.sequences = sequences
         self.config = config
         if use_camera:
@@ -197,7 +197,7 @@ class FrameDataset(Dataset):
         self.use_camera = use_camera
         self.index = [(si, k) for si, s in enumerate(sequences) for k in range(0, s.n_frames, frame_stride)]
         # without odometry the ego is taken as standing still: past frames are accumulated as they are
-        self._poses = [radar_poses(s.odometry, s.radar_mount) if s.odometry is not None else np.zeros((s.n_frames, 3))
+        self._poses = [sensor_poses(s.odometry, s.radar_mount) if s.odometry is not None else np.zeros((s.n_frames, 3))
                        for s in sequences]
         self._surface: dict[tuple[int, int], np.ndarray] = {}
         self._rays: dict[int, np.ndarray] = {}
@@ -214,7 +214,7 @@ class FrameDataset(Dataset):
         if keep is not None:
             rows = [r[keep(seq.labels[r])] for r in rows]
         pts, kept = accumulate([seq.points[r].astype(np.float64) for r in rows], poses[frames], frames.index(k))
-        ages = [np.full(len(r), (k - f) * self.config.frame_period) for f, r, ok in zip(frames, rows, kept) if ok]
+        ages = [np.full(len(r), seq.time[k] - seq.time[f]) for f, r, ok in zip(frames, rows, kept) if ok]
         return pts, (np.concatenate(ages) if ages else np.zeros(0))
 
     def surface(self, si: int, k: int) -> np.ndarray:
@@ -232,7 +232,7 @@ class FrameDataset(Dataset):
     def _camera_rays(self, si: int) -> np.ndarray:
         if si not in self._rays:
             seq = self.sequences[si]
-            self._rays[si] = camera_rays(seq.camera_config(), seq.cam_to_radar, self.config.camera_stride, self.config.image_scale)
+            self._rays[si] = camera_rays(seq.camera_config(), seq.cam_to_radar, CAMERA_STRIDE, self.config.image_scale)
         return self._rays[si]
 
     def __getitem__(self, i: int) -> Sample:

@@ -7,20 +7,20 @@ from __future__ import annotations
 from sim.labels import LABEL_NAMES
 from sim.stats import PAPER, realism_report, window_report
 
-from .datasets.base import Sequence
+from .datasets.base import Recording
 
 __all__ = ["dataset_report", "report_text"]
 
 
-def dataset_report(sequences: list[Sequence]) -> dict:
+def dataset_report(sequences: list[Recording]) -> dict:
     """The realism report of the sequences with ``groups`` (by family/layout, where there are
     several), ``ignored_by_reader`` (points or frames by reason: nothing is dropped silently) and
     ``nlos_window`` (by family and ego speed)."""
-    report = realism_report(seq.recording() for seq in sequences)
+    report = realism_report(sequences)
     groups: dict[str, list] = {}
     for seq in sequences:
         groups.setdefault(f"{seq.family or '-'}/{seq.layout or '-'}", []).append(seq)
-    report["groups"] = ({name: realism_report(s.recording() for s in group) for name, group in sorted(groups.items())}
+    report["groups"] = ({name: realism_report(group) for name, group in sorted(groups.items())}
                         if len(groups) > 1 else {})
     ignored: dict[str, int] = {}
     for seq in sequences:

@@ -28,6 +28,7 @@ from sim.generate import GenerationConfig, generate
 from sim.labels import N_CLASSES
 from sim.provenance import git_commit, versions
 from sim.plan import EgoCycle
+from sim.progress import Progress, prefixed, silent
 from sim.scene import BUILTIN_MATERIALS
 from sim.stats import window_report
 from sim.schema import ConfigError, spec, to_dict
@@ -35,7 +36,7 @@ from sim.schema import ConfigError, spec, to_dict
 from .bench.config import BenchConfig, Growth
 from .bench.localize import localize, scored_nlos_frames
 from .tables import Interval, jsonable, write_table
-from .datasets.base import Sequence as Recording
+from .datasets.base import Recording
 from .datasets.synthetic import read_synthetic
 from .metrics import macro_f1_interval, point_metrics
 from .train import load_run
@@ -182,7 +183,7 @@ def _plot(out: Path, param: str, rows: list[dict]) -> list[str]:
 
 
 def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: SweepConfig = SweepConfig(),
-              family: str | Sequence[str] = "t_junction", progress: Callable | None = None,
+              family: str | Sequence[str] = "t_junction", progress: Progress = silent,
               log: Callable[[str], None] = print) -> dict:
     """Generate and score every value (see the module docstring) on the junction ``family`` (a
     built-in name or a .toml file; several: each scenario draws from all of them); returns the JSON written."""
@@ -193,7 +194,6 @@ def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: S
     elif param != "wall_material":
         values = [float(v) for v in values]
     out = Path(out)
-    wrap = progress or (lambda it, total, desc: it)
     git_commit()  # the code this sweep starts on is what its record names
     names = [family] if isinstance(family, (str, Path)) else list(family)
     bases = [load_family(f) if str(f).endswith(".toml") else builtin_family(f) for f in names]
@@ -205,7 +205,7 @@ def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: S
     out.mkdir(parents=True, exist_ok=True)
     counted = "NLOS-observed pedestrian-frames" if cfg.grow_on == "observed" else "scored NLOS pedestrian-frames"
     rows = []
-    for value, (families, generation) in wrap(list(zip(values, variants)), total=len(values), desc=f"sweep {param}"):
+    for value, (families, generation) in progress(list(zip(values, variants)), total=len(values), desc=f"sweep {param}"):
         data = out / "data" / f"{param}={value}"
         total = cfg.scenarios
         # a re-run replays the growth on the scenarios already there, so it scores what a fresh run would
@@ -215,7 +215,7 @@ def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: S
             made = max(made, total)
             generate(data, families, _plan(cfg, param, made), generation, cfg.seed, workers=cfg.workers,
                      header={"created_by": "nlos sweep"},
-                     progress=lambda it, total: wrap(it, total=total, desc=f"{param}={value} generate"))
+                     progress=prefixed(progress, f"{param}={value} "))
             files = [e["file"] for e in read_manifest(data)["scenarios"] if e["index"] < total]
             read.update((seq.name, seq) for seq in read_synthetic(data, files={f for f in files if f not in read}))
             sequences = [read[f] for f in files]
@@ -226,7 +226,7 @@ def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: S
             total = _grown(total, frames, cfg)
             log(f"{param} = {value}: {frames} {counted} of the {cfg.min_nlos_frames} asked for; "
                 f"growing to {total} scenarios")
-        loc = localize(model, tcfg, sequences, cfg.bench, lambda it, total, desc: wrap(it, total=total, desc=f"{param}={value} {desc}"),
+        loc = localize(model, tcfg, sequences, cfg.bench, prefixed(progress, f"{param}={value} "),
                        cluster="scenario")
         rows.append(_row(value, loc, loc.early, sequences))
         r = loc.scores["proposed"]

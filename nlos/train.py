@@ -26,19 +26,20 @@ from torch.utils.data import DataLoader
 
 from sim.dataset import DatasetError
 from sim.labels import N_CLASSES
-from sim.schema import ConfigError, FieldError, Schema, from_dict, load_over, spec, to_dict
+from sim.progress import Progress, silent
+from sim.schema import ConfigError, Schema, from_dict, load_over, spec, to_dict
 
 from .bev import BevConfig
 from .checkpoint import RunDir, RunError, claim_run, load_checkpoint, save_checkpoint
 from .data import Batch, DataConfig, FrameDataset, collate
-from .datasets import Sequence, open_dataset
+from .datasets import Recording, open_dataset
 from .finetune import InitConfig, freeze, initialise, param_groups, read_source, train_mode
 from .metrics import confusion, point_metrics, surface_metrics
-from .models import (ARCHITECTURES, CAMERA_STRIDE, ModelConfig, Outputs, PointNet2Config, PointTransformerConfig, build_model, count_parameters,
+from .models import (ARCHITECTURES, ModelConfig, Outputs, PointNet2Config, PointTransformerConfig, build_model, count_parameters,
                      macs_per_frame)
 
 __all__ = ["TrainConfig", "QUICK", "load_train_config", "train", "load_run", "predict", "evaluate_model", "ablation_configs",
-           "TRAIN_SPLITS", "HELD_OUT", "summary_text", "ablation_text"]
+           "TRAIN_SPLITS", "HELD_OUT", "summary_text", "ablation_text", "saved_config"]
 
 #: Splits of the paper's protocol: the model trains on ``train`` and is scored on the rest
 #: (``test`` is the Radar Ghost Dataset's name for its evaluation split).
@@ -91,11 +92,6 @@ class TrainConfig(Schema):
         """Whether the network reads camera images (the fusion model with its camera branch)."""
         return self.architecture == "fusion" and self.model.use_camera
 
-    def _check(self) -> None:
-        if self.uses_camera and self.data.camera_stride != CAMERA_STRIDE:
-            raise FieldError("data.camera_stride", f"expected {CAMERA_STRIDE} (the camera encoder's pixels per feature cell), "
-                             f"got {self.data.camera_stride}")
-
 
 #: The ``--quick`` configuration: a coarser grid and a small model that train in minutes on 2 cores.
 QUICK = TrainConfig(
@@ -112,7 +108,7 @@ def load_train_config(path: str | Path | None, quick: bool = False) -> TrainConf
     return load_over(TrainConfig, QUICK if quick else TrainConfig(), path)
 
 
-def _class_weights(sequences: list[Sequence]) -> torch.Tensor:
+def _class_weights(sequences: list[Recording]) -> torch.Tensor:
     labels = np.concatenate([s.labels for s in sequences])
     freq = np.bincount(labels[labels >= 0], minlength=N_CLASSES).astype(float)
     freq = np.maximum(freq, 1.0) / max(freq.sum(), 1.0)
@@ -191,7 +187,7 @@ def _jsonable(x):
     return x
 
 
-def _data_identity(sequences: list[Sequence]) -> str:
+def _data_identity(sequences: list[Recording]) -> str:
     """What a resumed run must train on again: every sequence's name, split and size."""
     blob = json.dumps([[s.name, s.split, s.n_frames, len(s.points)] for s in sequences])
     return hashlib.sha256(blob.encode()).hexdigest()
@@ -228,6 +224,28 @@ def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
 _RESUME_FIELDS = ("epoch", "optimizer", "scheduler", "rng", "best", "loaded", "data", "seconds")
 
 
+#: ``[data]`` fields that runs of earlier versions saved, with the only value this version
+#: reads them as: the lift rays' stride is the camera encoder's (a camera run had to have 8),
+#: and ages come from the recordings' timestamps (the same as a 0.1 s step at 10 Hz).
+_RETIRED = {"camera_stride": 8, "frame_period": 0.1}
+
+
+def saved_config(saved: dict, source: str) -> TrainConfig:
+    """The configuration a run saved (its ``config.json`` or a checkpoint's ``config``), read
+    with the retired fields that hold their only value dropped; :class:`RunError` where it does
+    not fit this version."""
+    data = saved.get("data") if isinstance(saved, dict) else None
+    if isinstance(data, dict):
+        changed = [f"data.{k} = {data[k]!r} (only {v!r} is read now)" for k, v in _RETIRED.items() if k in data and data[k] != v]
+        if changed:
+            raise RunError(f"{source}: a retired field with another value: {', '.join(changed)}; train the run again")
+        saved = {**saved, "data": {k: v for k, v in data.items() if k not in _RETIRED}}
+    try:
+        return from_dict(TrainConfig, saved, source=source)
+    except ConfigError as exc:
+        raise RunError(str(exc)) from None
+
+
 def _resumed(out: Path, cfg: TrainConfig | None) -> tuple[TrainConfig, dict]:
     """The configuration and state of the run in ``out`` that ``--resume`` continues.
 
@@ -242,10 +260,7 @@ def _resumed(out: Path, cfg: TrainConfig | None) -> tuple[TrainConfig, dict]:
                else "it was interrupted before its first epoch ended")
         raise RunError(f"{path}: nothing to resume ({why}); train with --out {out} (--force replaces what is there)")
     state = load_checkpoint(path, required=("model", "config", *_RESUME_FIELDS))
-    try:
-        saved = from_dict(TrainConfig, state["config"], source=f"{path} (its config)")
-    except ConfigError as exc:
-        raise RunError(str(exc)) from None
+    saved = saved_config(state["config"], f"{path} (its config)")
     if cfg is not None:
         diff = _differences(to_dict(saved), to_dict(dataclasses.replace(cfg, init=saved.init)))
         if diff:
@@ -314,7 +329,7 @@ def _train_epoch(model: torch.nn.Module, loop: _Loop, batches: Iterable[Batch], 
     return {k: v / max(n, 1) for k, v in sums.items()}
 
 
-def _splits(data: str | Path | list[Sequence], state: dict | None, out: Path) -> tuple[list[Sequence], list[Sequence], str]:
+def _splits(data: str | Path | list[Recording], state: dict | None, out: Path) -> tuple[list[Recording], list[Recording], str]:
     """The training and the held-out sequences of the data, and its identity (which a resumed
     run's ``state`` must have)."""
     sequences = open_dataset(data) if not isinstance(data, list) else data
@@ -349,10 +364,10 @@ def _resume(run: RunDir, loop: _Loop, state: dict, cfg: TrainConfig, log) -> tup
 
 
 def train(
-    data: str | Path | list[Sequence],
+    data: str | Path | list[Recording],
     out: str | Path,
     cfg: TrainConfig | None,
-    progress=None,
+    progress: Progress = silent,
     log=print,
     force: bool = False,
     resume: bool = False,
@@ -401,14 +416,13 @@ def train(
         _new_run(run, cfg)
     weights = _class_weights(train_seqs) if cfg.class_weighting else None
     loop = _loop(model, cfg, loaded, train_set)
-    wrap = progress or (lambda it, total, desc: it)
     first, seconds, best = 0, 0.0, {"score": -1.0, "epoch": -1, "metrics": None}
     if state is not None:
         first, seconds, best = _resume(run, loop, state, cfg, log)
     t0 = time.perf_counter() - seconds
     with open(run.metrics, "w" if state is None else "a") as log_file:
         for epoch in range(first, cfg.epochs):
-            loss = _train_epoch(model, loop, wrap(loop.loader, total=len(loop.loader), desc=f"epoch {epoch + 1}/{cfg.epochs}"),
+            loss = _train_epoch(model, loop, progress(loop.loader, total=len(loop.loader), desc=f"epoch {epoch + 1}/{cfg.epochs}"),
                                 cfg, weights)
             metrics = evaluate_model(model, held_set, cfg.batch_size, cfg.eval_frame_stride)
             score = metrics["all"]["macro_f1"]
@@ -448,10 +462,7 @@ def load_run(run: str | Path) -> tuple[torch.nn.Module, TrainConfig, dict]:
     """
     path = RunDir(run).best
     ckpt = load_checkpoint(path)
-    try:
-        cfg = from_dict(TrainConfig, ckpt["config"], source=f"{path} (its config)")
-    except ConfigError as exc:
-        raise RunError(str(exc)) from None
+    cfg = saved_config(ckpt["config"], f"{path} (its config)")
     model = cfg.build()
     try:
         model.load_state_dict(ckpt["model"])

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .geometry import to_world
+from .poses import Mount
 from .route import Route, SpeedProfile, Trajectory
 from .schema import FieldError, Schema, spec
 
@@ -340,6 +342,11 @@ class EgoSpec(Schema):
     length: float = spec(4.5, gt=0.0)
     width: float = spec(1.8, gt=0.0)
 
+    @property
+    def mount(self) -> Mount:
+        """The radar's mount (radians inside)."""
+        return Mount.from_config(self.radar_mount)
+
     def _check(self) -> None:
         knots = np.asarray(self.speed_knots, float)
         if knots[0, 0] < 0:
@@ -385,12 +392,11 @@ class Ego:
         """Radar position (3,) world, boresight yaw (rad, world) and velocity (3,) at ``t``."""
         pos, heading, vel, yaw_rate = self.trajectory.state(np.array(float(t)))
         heading, yaw_rate = float(heading), float(yaw_rate)
-        mx, my, mz, myaw = self.spec.radar_mount
-        c, s = math.cos(heading), math.sin(heading)
-        offset = np.array([c * mx - s * my, s * mx + c * my])
+        mount = self.spec.mount
+        offset = to_world(np.array([mount.x, mount.y]), np.zeros(2), heading)  # the mount in world axes
         radar_xy = pos + offset
         radar_v = vel + yaw_rate * np.array([-offset[1], offset[0]])
-        return np.array([radar_xy[0], radar_xy[1], mz]), heading + math.radians(myaw), np.array([radar_v[0], radar_v[1], 0.0])
+        return np.array([radar_xy[0], radar_xy[1], mount.z]), heading + mount.yaw, np.array([radar_v[0], radar_v[1], 0.0])
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ import numpy as np
 from .geometry import rowdot
 from .labels import Semantic
 from .occluder import Occluder, segment_rays
+from .poses import Mount, pose_matrix
 from .scene import TEXTURES, Scene
 from .schema import FieldError, Schema, spec
 
@@ -69,19 +70,12 @@ def intrinsics(config: CameraConfig) -> np.ndarray:
     return np.array([[f, 0.0, (config.width - 1) / 2], [0.0, f, (config.height - 1) / 2], [0.0, 0.0, 1.0]])
 
 
-def pose_matrix(ego_pose: np.ndarray, z: float = 0.0) -> np.ndarray:
-    """(4, 4) transform of a frame at ``[x, y, yaw]`` (m, rad) and height ``z`` into its parent."""
-    x, y, yaw = (float(v) for v in np.asarray(ego_pose, dtype=np.float64).reshape(3))
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, z], [0.0, 0.0, 0.0, 1.0]])
-
-
 def extrinsics(config: CameraConfig, ego_pose: np.ndarray) -> np.ndarray:
     """(4, 4) camera(optical)-to-world transform at ``ego_pose`` ``[x, y, yaw]`` (m, rad)."""
-    mx, my, mz, yaw, pitch = config.mount
-    c, s = math.cos(math.radians(pitch)), math.sin(math.radians(pitch))
+    m = Mount.from_config(config.mount)
+    c, s = math.cos(m.pitch), math.sin(m.pitch)
     pitch_down = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # +pitch turns x towards -z
-    mount = pose_matrix([mx, my, math.radians(yaw)], mz)
+    mount = pose_matrix(m.planar, m.z)
     mount[:3, :3] = mount[:3, :3] @ pitch_down @ _OPTICAL_TO_BODY
     return pose_matrix(ego_pose) @ mount
 

@@ -15,7 +15,7 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
+from typing import Iterator, Sequence
 
 import numpy as np
 
@@ -33,6 +33,7 @@ from .conflict_sampler import sample_conflict
 from .families import FamilySpec, sample_member, scene_hash
 from . import ownership
 from .plan import PlannedScenario
+from .progress import Progress, silent
 from .sampler import SamplerConfig, sample_scenario
 from .scenario import ScenarioError, ScenarioSpec
 from .scene import SceneSpec
@@ -397,7 +398,7 @@ def generate(
     config: GenerationConfig,
     seed: int,
     workers: int = 1,
-    progress: Callable | None = None,
+    progress: Progress = silent,
     header: dict | None = None,
     force: bool = False,
     ray: RayCluster | None = None,
@@ -414,7 +415,7 @@ def generate(
     Args:
         scenes: layouts by name (``"B1"``, ``"B2"``). plan: which scenarios to make.
         workers: worker processes; with ``ray``, the CPUs of a local instance started for the run.
-        progress: wraps the iterator over the plan's scenarios (e.g. ``tqdm``), given ``total=``.
+        progress: wraps the iterator over the plan's scenarios (:class:`sim.progress.Progress`, e.g. ``tqdm``).
         header: extra manifest fields (no timings or worker counts, to keep it reproducible).
         ray: run the scenarios as Ray tasks (:class:`RayCluster`); :class:`ClusterError` when Ray
             is not installed or cannot be reached.
@@ -448,12 +449,11 @@ def generate(
                     # absolute: a Ray worker's working directory need not be this one
                     yield _Job(p, scenes, config, seed, out.absolute())
 
-        wrap = progress or (lambda it, total: it)
         try:
             # Ray started (or reached) before the manifest claims a new directory
             with run_jobs(workers, ray) as run:
                 manifest.write(complete=False)
-                for entry in wrap(run(todo()), total=len(plan)):
+                for entry in progress(run(todo()), total=len(plan), desc="generate"):
                     done.append(entry)
                     manifest.add(entry)
         except KeyboardInterrupt:

@@ -15,9 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .camera import nearest_hit, pose_matrix, triangle_semantics
+from .camera import nearest_hit, triangle_semantics
 from .labels import Semantic
 from .occluder import Occluder
+from .poses import Mount, pose_matrix
 from .scene import Scene
 from .schema import FieldError, Schema, spec
 
@@ -70,8 +71,8 @@ def beam_directions(config: LidarConfig) -> np.ndarray:
 
 def lidar_to_world(config: LidarConfig, ego_pose: np.ndarray) -> np.ndarray:
     """(4, 4) lidar-to-world transform at ``ego_pose`` ``[x, y, yaw]`` (m, rad)."""
-    mx, my, mz, yaw = config.mount
-    return pose_matrix(ego_pose) @ pose_matrix([mx, my, math.radians(yaw)], mz)
+    m = Mount.from_config(config.mount)
+    return pose_matrix(ego_pose) @ pose_matrix(m.planar, m.z)
 
 
 @dataclass(frozen=True)

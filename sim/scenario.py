@@ -17,6 +17,7 @@ import numpy as np
 
 from .actors import Ego, EgoSpec, Pedestrian, PedestrianSpec
 from .conflict import Conflict
+from .poses import sensor_poses
 from .scene import SceneSpec
 from .schema import FieldError, Schema, spec
 
@@ -96,7 +97,4 @@ def check_scenario(scenario: ScenarioSpec, fs: FreeSpace, pedestrian_radius: flo
 
 def radar_xy(ego: EgoSpec, t: np.ndarray) -> np.ndarray:
     """Radar positions (..., 2) of the ego at times ``t``."""
-    pose = Ego(ego).pose(t)
-    mx, my = ego.radar_mount[:2]
-    c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
-    return np.stack([pose[..., 0] + c * mx - s * my, pose[..., 1] + s * mx + c * my], -1)
+    return sensor_poses(Ego(ego).pose(t), ego.mount)[..., :2]

@@ -18,8 +18,7 @@ Definitions (also in ``docs/dataset.md``):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Iterable
+from typing import Iterable, Protocol
 
 import numpy as np
 
@@ -100,25 +99,30 @@ def surface_metrics(
     return coverage, concentration
 
 
-@dataclass(frozen=True)
-class Recording:
-    """What the report needs of one recording.
+class Recording(Protocol):
+    """What the report reads of one recording (:class:`nlos.datasets.Recording` is one).
 
     ``labels`` (N,) class ids, -1 unknown (counted apart, in no share); ``offsets`` (F + 1,);
-    ``xy`` (N, 2) points in the radar frame (m); ``radar_pose`` (F, 3) ``[x, y, yaw]`` world;
-    ``reflectors`` (r, 4) and ``reflector_normal`` (r, 2) world, or None where the walls are
-    unknown (no surface figures); ``ego`` ``"static"``/``"dynamic"`` or None (in the totals only).
+    ``points`` (N, >= 2) in the radar frame, ``[x, y, ...]`` (m); :meth:`radar_trajectory` (F, 3)
+    ``[x, y, yaw]`` world; ``reflectors`` (r, 4) and ``reflector_normal`` (r, 2) world, or None
+    where the walls are unknown (no surface figures); ``ego`` ``"static"``/``"dynamic"`` or None
+    (in the totals only); ``max_range`` (m) and ``fov_deg`` (the half-angle) of the radar.
     """
 
     ego: str | None
     labels: np.ndarray
     offsets: np.ndarray
-    xy: np.ndarray
-    radar_pose: np.ndarray
+    points: np.ndarray
     reflectors: np.ndarray | None
     reflector_normal: np.ndarray | None
-    max_range: float
-    fov_deg: float
+
+    @property
+    def max_range(self) -> float: ...
+
+    @property
+    def fov_deg(self) -> float: ...
+
+    def radar_trajectory(self) -> np.ndarray: ...
 
 
 def realism_report(recordings: Iterable[Recording]) -> dict:
@@ -145,11 +149,12 @@ def realism_report(recordings: Iterable[Recording]) -> dict:
         if r.reflectors is None or r.reflector_normal is None:
             continue
         surf = []
+        pose = r.radar_trajectory()
         for k in range(n):
             sl = slice(r.offsets[k], r.offsets[k + 1])
-            xy = r.xy[sl][r.labels[sl] == Label.FIRST_SURFACE].astype(float)
-            surf.append(to_world(xy, r.radar_pose[k, :2], r.radar_pose[k, 2]))
-        cv, cc = surface_metrics(r.reflectors, r.reflector_normal, r.radar_pose, surf, r.max_range, r.fov_deg)
+            xy = r.points[sl, :2][r.labels[sl] == Label.FIRST_SURFACE].astype(float)
+            surf.append(to_world(xy, pose[k, :2], pose[k, 2]))
+        cv, cc = surface_metrics(r.reflectors, r.reflector_normal, pose, surf, r.max_range, r.fov_deg)
         cov[r.ego] += cv
         conc[r.ego] += cc
 

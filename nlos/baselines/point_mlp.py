@@ -7,12 +7,12 @@ import torch
 from torch import nn
 
 from sim.labels import N_CLASSES
-from ..datasets import Sequence
+from ..datasets import Recording
 
 __all__ = ["majority_class", "PointMLP", "train_point_mlp", "current_points"]
 
 
-def current_points(sequences: list[Sequence]) -> tuple[np.ndarray, np.ndarray]:
+def current_points(sequences: list[Recording]) -> tuple[np.ndarray, np.ndarray]:
     """All points (N, 4) ``[x, y, doppler, rcs]`` and labels (N,) of some sequences."""
     return (np.concatenate([s.points for s in sequences]).astype(np.float32),
             np.concatenate([s.labels for s in sequences]))

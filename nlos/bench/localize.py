@@ -4,18 +4,19 @@ fixed-geometry variant (true walls) and the geometric baselines (Scheiner et al.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Iterator
+from typing import Iterator
 
 import numpy as np
 import torch
 
 from sim.geometry import to_local
+from sim.poses import pose_velocity, sensor_poses
+from sim.progress import Progress
 from sim.labels import N_CLASSES, Label, is_pedestrian
 from sim.scenario import EGO_KINDS
 
 from ..data import FrameDataset, camera_rays
-from ..datasets import Sequence
-from ..labels import radar_poses, radar_velocity
+from ..datasets import Recording
 from ..localizers import CameraView, FixedGeometry, FrameInputs, Park, Proposed, Scheiner, can_run, locate
 from ..metrics import EarlyDetection, LocalizationScore, confusion, ratio_interval, reflector_errors, supported
 from ..tracer import SOURCE_MIRRORED, Estimates
@@ -85,7 +86,7 @@ def _observed(instance: np.ndarray, label: np.ndarray, n: int, min_points: int) 
     return supported(instance, is_pedestrian(label), n, min_points)
 
 
-def scored_nlos_frames(sequences: list[Sequence], min_points: int) -> int:
+def scored_nlos_frames(sequences: list[Recording], min_points: int) -> int:
     """The NLOS pedestrian-frames :func:`localize` scores in ``sequences``: hidden pedestrians
     (``ped_nlos``) the radar returned at least ``min_points`` pedestrian points from (any bounce)."""
     total = 0
@@ -97,7 +98,7 @@ def scored_nlos_frames(sequences: list[Sequence], min_points: int) -> int:
     return total
 
 
-def _walls_in_radar(seq: Sequence, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _walls_in_radar(seq: Recording, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Reflector segments (r, 4) and normals (r, 2) in the radar frame of ``pose`` ``[x, y, z, yaw]``."""
     walls = to_local(seq.reflectors.reshape(-1, 2), pose[:2], pose[3]).reshape(-1, 4)
     return walls, to_local(seq.reflector_normal, np.zeros(2), pose[3])
@@ -126,8 +127,8 @@ class LocalizedFrame:
     trace_s: float
 
 
-def localized_frames(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence], bench: BenchConfig,
-                     progress: Callable) -> Iterator[LocalizedFrame]:
+def localized_frames(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Recording], bench: BenchConfig,
+                     progress: Progress) -> Iterator[LocalizedFrame]:
     """The model and the physics-guided tracer on every frame of ``sequences``, in sequence and
     time order (simulated: true poses and walls known)."""
     dataset = FrameDataset(sequences, cfg.data, use_camera=cfg.uses_camera)
@@ -139,15 +140,15 @@ def localized_frames(model: torch.nn.Module, cfg: TrainConfig, sequences: list[S
         si, k = dataset.index[i]
         seq = sequences[si]
         if si not in odometry:
-            odometry[si] = radar_poses(seq.odometry, seq.radar_mount) if seq.odometry is not None else None
+            odometry[si] = sensor_poses(seq.odometry, seq.radar_mount) if seq.odometry is not None else None
             rays[si] = camera_rays(seq.camera_config(), seq.cam_to_radar, 4) if seq.images is not None else None
         sl = seq.frame(k)
         pose = seq.radar_pose[k]
         walls, normals = _walls_in_radar(seq, pose)
-        camera = None if rays[si] is None else CameraView(seq.semantic[k], rays[si], seq.cam_to_radar[:3, 3], -seq.radar_height)
+        camera = None if rays[si] is None else CameraView(seq.semantic[k], rays[si], seq.cam_to_radar[:3, 3], -seq.radar_mount.z)
         # the radar's velocity as the odometry reads it (the tracer's standing-radar rule, the baselines)
         frame = FrameInputs(seq.points[sl, :2].astype(np.float64), seq.points[sl, 2].astype(np.float64),
-                            radar_velocity(odometry[si], k, seq.time) if odometry[si] is not None else None,
+                            pose_velocity(odometry[si], k, seq.time) if odometry[si] is not None else None,
                             walls=walls, normals=normals, camera=camera)
         done = locate(model, dataset[i], frame, method)
         truth = to_local(seq.ped_position[k].astype(np.float64), pose[:2], pose[3])
@@ -162,8 +163,8 @@ def localized_frames(model: torch.nn.Module, cfg: TrainConfig, sequences: list[S
                              done.trace_s)
 
 
-def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Sequence], bench: BenchConfig,
-             progress: Callable, cluster: str = "pedestrian") -> Localization:
+def localize(model: torch.nn.Module, cfg: TrainConfig, sequences: list[Recording], bench: BenchConfig,
+             progress: Progress, cluster: str = "pedestrian") -> Localization:
     """Run every localizer on every frame of ``sequences`` (simulated: true poses and walls known).
 
     ``cluster``: what the bootstrap intervals of the scores resample, ``"pedestrian"`` or

@@ -18,12 +18,13 @@ from sim.generate import check_dataset, generate
 from sim.provenance import git_commit
 from sim.families import builtin_family
 from sim.plan import PlannedScenario, split_plan
+from sim.progress import Progress, prefixed, silent
 from sim.scenario import EGO_KINDS
 from sim.meshing import load_scenes
 from sim.stats import realism_report
 
 from ..closedloop import ClosedLoopConfig, run_closed_loop
-from ..datasets import Sequence, open_dataset
+from ..datasets import Recording, open_dataset
 from ..train import HELD_OUT, TrainConfig, ablation_configs
 from .config import BenchConfig
 from .figures import draw_frame
@@ -113,11 +114,11 @@ class _Bench:
     plan: list[PlannedScenario]
     foreign: bool  # the data was made elsewhere: read it, never write into it
     reuse: bool
-    wrap: Callable
+    wrap: Progress
     log: Callable
     stages: dict[str, float] = field(default_factory=dict)
-    sequences: list[Sequence] = field(default_factory=list)
-    held: list[Sequence] = field(default_factory=list)
+    sequences: list[Recording] = field(default_factory=list)
+    held: list[Recording] = field(default_factory=list)
     runs: Runs | None = None
     fitted: dict[str, Fitted] = field(default_factory=dict)
     loc: Localization | None = None
@@ -138,7 +139,7 @@ class _Bench:
             self.log(f"data: {self.data} (read only: made elsewhere with this plan, seed and configuration)")
         else:
             gen = generate(self.data, self.scenes, self.plan, cfg.generation, cfg.seed, workers=cfg.workers,
-                           header={"created_by": CREATED_BY}, progress=lambda it, total: self.wrap(it, total=total, desc="generate"))
+                           header={"created_by": CREATED_BY}, progress=self.wrap)
             self.log(f"data: {self.data} ({gen.scenarios} scenarios, {gen.generated} generated, {gen.frames} frames)")
         self.sequences = open_dataset(self.data)
         self.held = [s for s in self.sequences if s.split in HELD_OUT]
@@ -162,9 +163,8 @@ class _Bench:
             where = self.out / "data_ood" / name
             generate(where, {name: builtin_family(name)}, plan, cfg.generation, cfg.seed, workers=cfg.workers,
                      header={"created_by": CREATED_BY},
-                     progress=lambda it, total: self.wrap(it, total=total, desc=f"generate {name}"))
-            self.ood[name] = localize(proposed.model, proposed.config, open_dataset(where), cfg,
-                                      lambda it, total, desc: self.wrap(it, total=total, desc=f"{name} {desc}"))
+                     progress=prefixed(self.wrap, f"{name} "))
+            self.ood[name] = localize(proposed.model, proposed.config, open_dataset(where), cfg, prefixed(self.wrap, f"{name} "))
 
     def run_closed_loop(self) -> None:
         # the bench's own simulation, camera, sampler, tracer and scoring, so that the loop sees what
@@ -185,7 +185,7 @@ class _Bench:
                             bench=cfg)
         self.stress = run_sweep("ego_speed", list(st.speeds_kmh), self.out / "runs" / "proposed", self.out / "stress", sweep,
                                 family=st.families,
-                                progress=lambda it, total, desc: self.wrap(it, total=total, desc=f"stress {desc}"), log=self.log)
+                                progress=prefixed(self.wrap, "stress "), log=self.log)
 
     def steps(self) -> list[tuple[str, Callable[[], None]]]:
         """The stages this configuration holds, in order."""
@@ -213,20 +213,19 @@ class _Bench:
         return names
 
 
-def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None, progress: Callable | None = None, log=print,
+def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None, progress: Progress = silent, log=print,
               reuse: bool = False) -> dict:
     """The whole evaluation; returns the summary (also written to ``out/summary.json``).
 
     ``data``: a dataset directory (default ``out/data``). The bench generates into a directory it
     created (or a new one) and resumes there; any other dataset it only reads, and only if it is
     exactly the one this configuration needs (:func:`sim.generate.check_dataset`).
-    ``progress``: wraps iterables (``progress(it, total=, desc=)``, e.g. ``tqdm``); the outermost
+    ``progress``: wraps iterables (:class:`sim.progress.Progress`, e.g. ``tqdm``); the outermost
     one goes over the stages. ``reuse``: runs under ``out/runs`` that finished with the same
     configuration on the same data (manifest) are loaded instead of trained again (an
     interrupted bench resumes; changed scoring re-runs in minutes).
     """
     out = Path(out)
-    wrap = progress or (lambda it, total, desc: it)
     t_start = time.perf_counter()
     git_commit()  # the code this run starts on is what its summary records
     data = Path(data) if data is not None else out / "data"
@@ -238,15 +237,15 @@ def run_bench(out: str | Path, cfg: BenchConfig, data: str | Path | None = None,
         check_dataset(data, scenes, plan, cfg.generation, cfg.seed)
     out.mkdir(parents=True, exist_ok=True)
     log(_announce(cfg, plan, len(manifest["scenarios"]) if manifest is not None else 0, data, out, reuse))
-    bench = _Bench(out, cfg, data, scenes, plan, foreign, reuse, wrap, log)
+    bench = _Bench(out, cfg, data, scenes, plan, foreign, reuse, progress, log)
     steps = bench.steps()
-    for _, step in wrap(steps, total=len(steps), desc="bench (stages)"):
+    for _, step in progress(steps, total=len(steps), desc="bench (stages)"):
         step()
 
     figures = bench.figures()
     points = {name: bench.fitted[name].held_out for name in ("proposed", "pointnet2", "point_transformer")}
     ablations = {name.removeprefix("ablation_"): f.held_out for name, f in bench.fitted.items() if name.startswith("ablation_")}
-    quality = realism_report(seq.recording() for seq in bench.sequences)
+    quality = realism_report(bench.sequences)
     write_tables(out, cfg, points, bench.loc, ablations, quality, bench.ood, bench.closed_loop, bench.stress)
     bench.stages["total_s"] = time.perf_counter() - t_start
     proposed = bench.fitted["proposed"]

@@ -12,11 +12,12 @@ from typing import Callable
 
 import torch
 
+from sim.progress import Progress, prefixed
 from sim.schema import to_dict
 
 from ..checkpoint import RunDir, RunError, load_checkpoint
 from ..data import FrameDataset, collate
-from ..datasets import Sequence
+from ..datasets import Recording
 from ..models import count_parameters, macs_per_frame
 from ..train import TRAIN_SPLITS, TrainConfig, load_run, train
 
@@ -70,7 +71,7 @@ class Fitted:
 class Runs:
     """Trains (or, with ``reuse``, reloads) the named runs of one benchmark on its sequences."""
 
-    def __init__(self, root: Path, sequences: list[Sequence], fingerprint: str, reuse: bool, progress: Callable,
+    def __init__(self, root: Path, sequences: list[Recording], fingerprint: str, reuse: bool, progress: Progress,
                  log: Callable[[str], None]):
         self.root, self.sequences, self.fingerprint = root, sequences, fingerprint
         self.reuse, self.progress, self.log = reuse, progress, log
@@ -88,7 +89,7 @@ class Runs:
         else:
             # the bench owns its runs: one not reused is trained again in place
             summary = train(self.sequences, run, cfg,
-                            progress=lambda it, total, desc: self.progress(it, total=total, desc=f"{name} {desc}"),
+                            progress=prefixed(self.progress, f"{name} "),
                             log=lambda msg: self.log(f"[{name}] {msg}"), force=True)
             (run / "data.txt").write_text(self.fingerprint)
             model, loaded, _ = load_run(run)

@@ -76,7 +76,7 @@ def generate(args: argparse.Namespace) -> int:
                                                                                   [f"built-in {n}" for n in BUILTIN_SCENES]),
               "families": list(args.family or [])}
     summary = run(args.out, scenes, plan, config, args.seed, workers=args.workers, header=header, force=args.force,
-                  progress=lambda it, total: tqdm(it, total=total, desc="scenarios", unit="scenario"),
+                  progress=lambda it, total, desc: tqdm(it, total=total, desc="scenarios", unit="scenario"),
                   ray=None if args.ray is None else RayCluster(None if args.ray == "local" else args.ray))
     print(f"{args.out}: {summary.describe()}")
     return 0

@@ -1,6 +1,6 @@
 """Radar sequences from any source behind one interface.
 
-``open_dataset(spec)`` returns a list of :class:`Sequence`: in-memory arrays of one recording
+``open_dataset(spec)`` returns a list of :class:`Recording`: in-memory arrays of one recording
 (a simulated scenario, a real drive). ``spec`` is ``KIND:PATH`` with KIND one of :data:`KINDS`
 (``synthetic``: a directory made by ``nlos generate``; ``ghost``: Radar Ghost Dataset h5 files;
 ``radarscenes``: RadarScenes sequences; ``rosbag``: ROS1 ``.bag`` files or ROS2 bag folders), or a
@@ -20,9 +20,9 @@ from typing import Any, Callable
 
 from sim.dataset import DatasetError
 
-from .base import Sequence
+from .base import Recording
 
-__all__ = ["Sequence", "open_dataset", "parse_spec", "load_source_config", "KINDS"]
+__all__ = ["Recording", "open_dataset", "parse_spec", "load_source_config", "KINDS"]
 
 #: Each kind's reader module and the names of its reader function and configuration class
 #: (None: the reader takes no configuration); modules are imported only when their kind is read.
@@ -71,7 +71,7 @@ def load_source_config(spec: str | Path, path: str | Path | None) -> Any:
         raise DatasetError(f"{path}: {err}") from err
 
 
-def open_dataset(spec: str | Path, splits: tuple[str, ...] | None = None, config: Any = None) -> list[Sequence]:
+def open_dataset(spec: str | Path, splits: tuple[str, ...] | None = None, config: Any = None) -> list[Recording]:
     """Open a dataset by spec; ``splits`` keeps only sequences of those split names.
 
     ``config``: the reader's configuration (``GhostConfig``, ``RadarScenesConfig``,

@@ -7,15 +7,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim.camera import CameraConfig
-from sim.stats import Recording
+from sim.poses import Mount, sensor_poses
 
-from ..labels import radar_poses
 
-__all__ = ["Sequence"]
+__all__ = ["Recording"]
 
 
 @dataclass
-class Sequence:
+class Recording:
     """One recording, all frames in memory.
 
     Radar points are ragged: frame k owns rows ``offsets[k]:offsets[k + 1]``. Frames: radar frame
@@ -28,8 +27,8 @@ class Sequence:
         time: (F,) s. offsets: (F + 1,). points: (N, 4) ``[x, y, doppler, rcs]`` (m, m/s, dBsm).
         labels: (N,) class ids 0-5, -1 unknown.
         odometry: (F, 3) ego ``[x, y, yaw]`` from odometry; pose: (F, 3) true ego pose.
-        radar_mount: ``[x, y, yaw]`` of the radar in the ego frame (m, rad); radar_height: above
-            the ground (m).
+        radar_mount: the radar's :class:`sim.poses.Mount` on the ego (its ``z``: the height of
+            the points' frame above the ground, m).
         images: (F, H, W, 3) uint8; semantic: (F, H, W) uint8; camera: ``dict(model, width, height,
             hfov_deg, mount)``; cam_to_radar: (4, 4) camera optical frame -> radar frame.
         ped_position: (F, P, 2) world; ped_nlos: (F, P); reflectors: (R, 4) world segments
@@ -55,8 +54,7 @@ class Sequence:
     labels: np.ndarray
     odometry: np.ndarray | None
     pose: np.ndarray | None
-    radar_mount: np.ndarray
-    radar_height: float = 0.0
+    radar_mount: Mount
     family: str | None = None
     images: np.ndarray | None = None
     semantic: np.ndarray | None = None
@@ -86,7 +84,7 @@ class Sequence:
         if self.radar_pose is not None:
             return np.asarray(self.radar_pose, dtype=np.float64)[:, [0, 1, 3]]
         ego = self.pose if self.pose is not None else self.odometry
-        return radar_poses(ego, self.radar_mount) if ego is not None else np.zeros((self.n_frames, 3))
+        return sensor_poses(ego, self.radar_mount) if ego is not None else np.zeros((self.n_frames, 3))
 
     def camera_config(self) -> CameraConfig:
         """The camera as a :class:`sim.camera.CameraConfig` (its intrinsics; the pose is
@@ -97,9 +95,12 @@ class Sequence:
         return CameraConfig(model=cam["model"], width=cam["width"], height=cam["height"], hfov_deg=cam["hfov_deg"],
                             mount=tuple(cam["mount"]))
 
-    def recording(self) -> Recording:
-        """The sequence as the realism report reads it (:func:`sim.stats.realism_report`)."""
-        radar = self.extra.get("radar", {})
-        return Recording(self.ego, self.labels, self.offsets, self.points[:, :2], self.radar_trajectory(),
-                         self.reflectors, self.reflector_normal,
-                         float(radar.get("max_range", np.inf)), float(radar.get("fov_deg", 180.0)))
+    @property
+    def max_range(self) -> float:
+        """The radar's range (m) where the source says, else unbounded."""
+        return float(self.extra.get("radar", {}).get("max_range", np.inf))
+
+    @property
+    def fov_deg(self) -> float:
+        """The radar's azimuth half-angle (deg) where the source says, else all around."""
+        return float(self.extra.get("radar", {}).get("fov_deg", 180.0))

@@ -1,10 +1,11 @@
-"""Reader of the Radar Ghost Dataset (Kraus et al., IROS 2021) h5 files into :class:`Sequence` s.
+"""Reader of the Radar Ghost Dataset (Kraus et al., IROS 2021) h5 files into :class:`Recording` s.
 
 Format as documented in https://github.com/flkraus/ghosts (``README.md``, ``label_convention.md``);
 ``docs/ghost.md`` says what was verified there and what is assumed. One h5 file is one sequence;
 it holds two compound datasets, ``radar`` (one row per detection of either front radar) and
 ``lidar`` (one row per lidar point). Points come out in the dataset's car frame (x forward, y left,
-m), which is documented as common to both radars, so ``Sequence.radar_mount`` is zero.
+m), which is documented as common to both radars, so ``Recording.radar_mount`` is the origin (at
+``radar_height_m``).
 :func:`split_by_scenario` splits sequences so that no scenario spans two splits.
 """
 
@@ -19,9 +20,10 @@ import h5py
 import numpy as np
 
 from sim.dataset import DatasetError
+from sim.poses import Mount
 from sim.schema import FieldError, Schema, spec
 
-from .base import Sequence
+from .base import Recording
 
 __all__ = ["GhostConfig", "PRESETS", "decode_label", "read_ghost", "split_by_scenario"]
 
@@ -307,7 +309,7 @@ def _name_parts(path: Path) -> tuple[str | None, str | None, tuple[str, ...] | N
     return split, layout, main if main and set(main) <= set(_MAIN_OBJECTS) else None
 
 
-def _read_file(path: Path, config: GhostConfig) -> Sequence:
+def _read_file(path: Path, config: GhostConfig) -> Recording:
     radar, lidar = _load(path)
     where = f"{path}: dataset 'radar'"
     if not len(radar):
@@ -361,10 +363,10 @@ def _read_file(path: Path, config: GhostConfig) -> Sequence:
 
     split, layout, main = _name_parts(path)
     extra["main_objects"] = main
-    return Sequence(
+    return Recording(
         name=path.name, ego=None, split=split, layout=layout, time=time, offsets=offsets,
         points=np.column_stack([x, y, config.doppler_sign * vr, amp]), labels=labels,
-        odometry=None, pose=None, radar_mount=np.zeros(3), radar_height=config.radar_height_m,
+        odometry=None, pose=None, radar_mount=Mount(z=config.radar_height_m),
         lidar_offsets=lidar_offsets, lidar_points=lidar_points, extra=extra,
     )
 
@@ -406,8 +408,8 @@ def _lidar_scans(lidar: np.ndarray, time: np.ndarray, scale: float, config: Ghos
     return points, offsets, version, max_dt, {"lidar_nonfinite": int((~finite).sum()), "lidar_unmatched": int((~near).sum())}
 
 
-def read_ghost(path: str | Path, config: GhostConfig | None = None) -> list[Sequence]:
-    """One :class:`Sequence` per Radar Ghost Dataset h5 file.
+def read_ghost(path: str | Path, config: GhostConfig | None = None) -> list[Recording]:
+    """One :class:`Recording` per Radar Ghost Dataset h5 file.
 
     Args:
         path: one ``.h5`` file, or a directory searched recursively for them (sorted by path).
@@ -443,7 +445,7 @@ def read_ghost(path: str | Path, config: GhostConfig | None = None) -> list[Sequ
 PRESETS = {"pedestrian": GhostConfig(), "vru": GhostConfig(target_classes=(1, 2))}
 
 
-def split_by_scenario(sequences: list[Sequence], val: float = 0.15, test: float = 0.2, seed: int = 0,
+def split_by_scenario(sequences: list[Recording], val: float = 0.15, test: float = 0.2, seed: int = 0,
                       together: tuple[tuple[str, ...], ...] = ()) -> dict[str, str]:
     """Set ``split`` of every sequence so that each scenario (``layout``), and each group of
     scenarios in ``together``, lies in one split, as the dataset's README asks of other splits.

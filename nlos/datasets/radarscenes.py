@@ -1,4 +1,4 @@
-"""Reader of the RadarScenes data set (Schumann et al. 2021) into :class:`Sequence` s.
+"""Reader of the RadarScenes data set (Schumann et al. 2021) into :class:`Recording` s.
 
 A sequence folder ``sequence_N/`` holds ``radar_data.h5`` (compound datasets ``radar_data``, one
 row per detection, and ``odometry``, one row per ego state), ``scenes.json`` (one *scene* per scan
@@ -21,10 +21,10 @@ import h5py
 import numpy as np
 
 from sim.dataset import DatasetError
+from sim.poses import Mount, compensate
 from sim.schema import Schema, spec
 
-from ..labels import compensate
-from .base import Sequence
+from .base import Recording
 from .ragged import group_by_window, ranges
 
 __all__ = ["RADARSCENES_LABELS", "DEFAULT_LABEL_MAP", "PREDICTION_SCHEMAS", "RadarScenesConfig", "read_predictions",
@@ -86,11 +86,11 @@ class RadarScenesConfig(Schema):
     moving_speed: float = spec(0.5, min=0.0)
 
 
-def read_radarscenes(path: str | Path, config: RadarScenesConfig | None = None) -> list[Sequence]:
+def read_radarscenes(path: str | Path, config: RadarScenesConfig | None = None) -> list[Recording]:
     """Sequences of one RadarScenes sequence folder or of every ``sequence_*`` folder in ``path``.
 
     Returns:
-        One :class:`Sequence` per folder (numeric order): points ``[x, y, doppler, rcs]`` in the
+        One :class:`Recording` per folder (numeric order): points ``[x, y, doppler, rcs]`` in the
         car frame (m, m/s approaching positive, dBsm), ``odometry`` ``[x_seq, y_seq, yaw_seq]``
         interpolated at the frame times (NaN outside the odometry table), time in s on the
         recording's own clock.
@@ -108,7 +108,7 @@ def read_radarscenes(path: str | Path, config: RadarScenesConfig | None = None) 
     return [_read_sequence(f, config) for f in folders]
 
 
-def _read_sequence(folder: Path, config: RadarScenesConfig) -> Sequence:
+def _read_sequence(folder: Path, config: RadarScenesConfig) -> Recording:
     h5 = folder / "radar_data.h5"
     meta = _read_scenes(folder / "scenes.json")
     radar, odo, optional = _read_h5(h5)
@@ -151,7 +151,7 @@ def _read_sequence(folder: Path, config: RadarScenesConfig) -> Sequence:
     ignored["label"], ignored["nonfinite"] = int(dropped.sum()), int(nonfinite.sum())
     keep = ~(dropped | nonfinite)
     span = (odo["timestamp"] >= scan_t[0]) & (odo["timestamp"] <= scan_t[-1])
-    seq = Sequence(
+    seq = Recording(
         name=str(meta["sequence_name"]),
         ego="dynamic" if np.abs(odo["vx"][span]).max(initial=0.0) > config.moving_speed else "static",
         # the data set's own split; "validation" is our held-out "val"
@@ -164,7 +164,7 @@ def _read_sequence(folder: Path, config: RadarScenesConfig) -> Sequence:
         odometry=odometry,
         pose=None,
         # the points are in the car frame already, so the "radar" is the car frame itself
-        radar_mount=np.zeros(3),
+        radar_mount=Mount(),
         extra={"ignored": ignored,
                "sensor_id": np.repeat(scan_sensor[scans], length[scans])[keep].astype(np.int8),
                "source_label": source_label[keep],
@@ -331,7 +331,7 @@ def _read_images(folder: Path, names: list[str | None], keys: list[str], step: i
     return np.stack([decoded[n] for n in names])
 
 
-def write_predictions(file: str | Path, seq: Sequence, classes: np.ndarray, instances: np.ndarray | None = None,
+def write_predictions(file: str | Path, seq: Recording, classes: np.ndarray, instances: np.ndarray | None = None,
                       label_map: tuple[int | None, ...] = DEFAULT_LABEL_MAP) -> dict:
     """Write per-point predictions of a RadarScenes sequence as the official prediction file
     (``radar_scenes.evaluation.per_point_predictions_to_json``), which its viewer reads.
@@ -370,7 +370,7 @@ def write_predictions(file: str | Path, seq: Sequence, classes: np.ndarray, inst
     return contents
 
 
-def read_predictions(file: str | Path, seq: Sequence) -> tuple[np.ndarray, np.ndarray | None]:
+def read_predictions(file: str | Path, seq: Recording) -> tuple[np.ndarray, np.ndarray | None]:
     """Predictions of a RadarScenes prediction file for the points of ``seq``, matched by uuid.
 
     Returns:

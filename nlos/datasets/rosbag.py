@@ -1,4 +1,4 @@
-"""Reader of ROS1 ``.bag`` files and ROS2 bag folders (through ``rosbags``) into :class:`Sequence` s.
+"""Reader of ROS1 ``.bag`` files and ROS2 bag folders (through ``rosbags``) into :class:`Recording` s.
 
 A radar topic is either ``sensor_msgs/PointCloud2`` (each message one frame) or a TI mmWave
 ``RadarScan`` topic (one message per detection, grouped into frames). Several radars, one topic
@@ -27,9 +27,10 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from sim.dataset import DatasetError
 from sim.geometry import to_world
+from sim.poses import Mount
 from sim.schema import FieldError, Schema, spec
 
-from .base import Sequence
+from .base import Recording
 from .ragged import group_by_window, ranges
 from .ros_messages import COMPRESSED_IMAGE, IMAGE, ODOMETRY, POINTCLOUD2, deserialize, message_points, read_images
 
@@ -152,11 +153,11 @@ class RosbagConfig(Schema):
             raise FieldError("radar_xy", "with radars, give each radar's mount in radars instead (radar_xy, radar_yaw_deg)")
 
 
-def read_rosbag(path: str | Path, config: RosbagConfig | None = None) -> list[Sequence]:
+def read_rosbag(path: str | Path, config: RosbagConfig | None = None) -> list[Recording]:
     """Sequences of a ROS1 ``.bag`` file, a ROS2 bag folder, or a folder of either (name order).
 
     Returns:
-        One :class:`Sequence` per bag: points ``[x, y, doppler, rcs]`` in the radar frame (with
+        One :class:`Recording` per bag: points ``[x, y, doppler, rcs]`` in the radar frame (with
         ``radars``: the car frame), time in s on the chosen clock, ``odometry`` ``[x, y, yaw]``
         (NaN where unmatched, None without an odometry topic), ``images`` (zeros where
         unmatched, ``extra["image_valid"]`` says which).
@@ -182,7 +183,7 @@ def _find_bags(path: Path) -> list[Path]:
                        "or a folder of them")
 
 
-def _read_bag(path: Path, config: RosbagConfig) -> Sequence:
+def _read_bag(path: Path, config: RosbagConfig) -> Recording:
     # bags without embedded message definitions (ROS2 before Iron) need a default type store
     store = get_typestore(Stores.ROS1_NOETIC if path.suffix == ".bag" else Stores.ROS2_HUMBLE)
     try:
@@ -255,7 +256,7 @@ class _Stream:
         return np.concatenate([[0], np.flatnonzero(split) + 1]) if len(times) else np.zeros(0, dtype=np.int64)
 
 
-def _read_open(reader: AnyReader, path: Path, config: RosbagConfig) -> Sequence:
+def _read_open(reader: AnyReader, path: Path, config: RosbagConfig) -> Recording:
     topics = reader.topics
     specs = config.radars or (RadarTopic(config.radar_topic, config.radar_xy, config.radar_yaw_deg),)
     streams = [_Stream(_radar_topic(topics, s.topic, path), s.frame_id) for s in specs]
@@ -377,7 +378,7 @@ def _use_bag_clock(streams: list[_Stream], side: dict, path: Path, config: Rosba
 
 
 def _assemble(path: Path, frames: list, specs: tuple[RadarTopic, ...], streams: list[_Stream],
-              config: RosbagConfig) -> tuple[Sequence, np.ndarray]:
+              config: RosbagConfig) -> tuple[Recording, np.ndarray]:
     """One sequence from each radar's frames, and its frame times (ns): the radar's own frames
     for one radar; scans of several radars moved into the car frame and grouped into frames by
     ``frame_window_s``."""
@@ -416,15 +417,14 @@ def _assemble(path: Path, frames: list, specs: tuple[RadarTopic, ...], streams: 
     points, point_frame, sensor = points[keep], point_frame[keep], sensor[keep]
     n_frames = len(first)
     frame_ns = scan_t[order][first]
-    seq = Sequence(
+    seq = Recording(
         name=path.name, ego=None, split=None, layout=None,
         time=frame_ns * 1e-9,
         offsets=np.searchsorted(point_frame, np.arange(n_frames + 1)).astype(np.int64),
         points=points.astype(np.float32),
         labels=np.full(len(points), -1, dtype=np.int64),
         odometry=None, pose=None,
-        radar_mount=np.zeros(3) if config.radars else mounts[0],
-        radar_height=config.radar_height,
+        radar_mount=Mount(z=config.radar_height) if config.radars else Mount(*mounts[0, :2], config.radar_height, mounts[0, 2]),
         extra={"ignored": ignored, "unmatched": {}, "frame_id": streams[0].frame_ids[0],
                "radar_topics": [s.topic for s in streams], "rcs_unit": INTENSITY_UNITS[config.intensity_unit]},
     )
@@ -435,7 +435,7 @@ def _assemble(path: Path, frames: list, specs: tuple[RadarTopic, ...], streams: 
     return seq, frame_ns
 
 
-def _match_side(seq: Sequence, time_ns: np.ndarray, reader: AnyReader, side: dict, topics: dict, use_bag: bool,
+def _match_side(seq: Recording, time_ns: np.ndarray, reader: AnyReader, side: dict, topics: dict, use_bag: bool,
                 config: RosbagConfig, path: Path) -> None:
     """Odometry and camera image nearest in time to each frame (``time_ns``), within
     ``sync_tolerance_s``."""

@@ -1,4 +1,4 @@
-"""Reader of the simulator's dataset format (``docs/dataset.md``) into :class:`Sequence` s."""
+"""Reader of the simulator's dataset format (``docs/dataset.md``) into :class:`Recording` s."""
 
 from __future__ import annotations
 
@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 
 from sim.dataset import DatasetError, read_manifest, read_scenario
+from sim.poses import Mount
 
-from .base import Sequence
+from .base import Recording
 
 __all__ = ["read_synthetic"]
 
@@ -50,7 +51,7 @@ def _window(meta: dict, f) -> dict:
 
 
 def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None,
-                   files: set[str] | None = None) -> list[Sequence]:
+                   files: set[str] | None = None) -> list[Recording]:
     """Every scenario of a dataset directory (in manifest order), optionally only some splits or
     only the scenario files named in ``files`` (none named: none read; a name the manifest lacks:
     :class:`~sim.dataset.DatasetError`)."""
@@ -68,7 +69,7 @@ def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None,
             mount = meta["radar"]["mount"]
             pts = f["radar_points"]
             camera = meta.get("camera")
-            seq = Sequence(
+            seq = Recording(
                 name=entry["file"],
                 ego=meta["ego"],
                 split=meta["split"],
@@ -80,8 +81,7 @@ def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None,
                 labels=f["radar_label"].astype(np.int64),
                 odometry=f["odometry"],
                 pose=f["ego_pose"],
-                radar_mount=np.array([mount[0], mount[1], np.radians(mount[3])]),
-                radar_height=float(mount[2]),
+                radar_mount=Mount.from_config(mount),
                 ped_position=f["ped_position"],
                 ped_nlos=f["ped_nlos"],
                 reflectors=f["reflectors"],

@@ -29,7 +29,7 @@ if TYPE_CHECKING:
 __all__ = ["ModelConfig", "FusionModel", "QKV_ASSIGNMENTS", "CAMERA_STRIDE"]
 
 #: Image pixels per camera feature cell: the camera backbone's three stride-2 convolutions. The
-#: lift rays of a sample must be cast through cells of this size (``DataConfig.camera_stride``).
+#: lift rays of a sample are cast through cells of this size (:class:`nlos.data.FrameDataset`).
 CAMERA_STRIDE = 8
 
 #: supp. Table 6: (query, key, value) modality assignments.

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from nlos.autolabel import AutolabelConfig, extract_walls, is_nlos, label_frame, segment_distance
+from sim.poses import Mount
 
 # radar at the origin looking along +x: side walls y = +/-2.75 up to x = 3, frontal wall x = 6
 WALLS = np.array([[-10.0, 2.75, 3.0, 2.75], [-10.0, -2.75, 3.0, -2.75], [6.0, -10.0, 6.0, 10.0]])
@@ -85,7 +86,7 @@ def test_segment_distance_by_hand():
 
 def test_label_sequence_labels_the_frames_with_a_scan():
     from nlos.autolabel import label_sequence
-    from nlos.datasets import Sequence
+    from nlos.datasets import Recording
 
     rng = np.random.default_rng(1)
     # lidar points along each wall at several heights, radar frame
@@ -93,20 +94,20 @@ def test_label_sequence_labels_the_frames_with_a_scan():
                       for w in WALLS for t in [np.linspace(0, 1, 400)]])
     xy = np.array([[6.0, 0.5], [2.0, 2.75], [3.05, -1.0]])
     pts = np.column_stack([np.vstack([xy, xy]), np.r_[0.0, 0.0, 1.2, 0.0, 0.0, 1.2], np.zeros(6)])
-    seq = Sequence(name="hand", ego="static", split="train", layout="B1", time=np.array([0.0, 0.1]),
+    seq = Recording(name="hand", ego="static", split="train", layout="B1", time=np.array([0.0, 0.1]),
                    offsets=np.array([0, 3, 6]), points=pts, labels=np.zeros(6, dtype=np.int64), odometry=None,
-                   pose=np.zeros((2, 3)), radar_mount=np.zeros(3), ped_position=np.array([[[3.0, -1.0]], [[3.0, -1.0]]]),
+                   pose=np.zeros((2, 3)), radar_mount=Mount(), ped_position=np.array([[[3.0, -1.0]], [[3.0, -1.0]]]),
                    lidar_offsets=np.array([0, len(scan), len(scan)]), lidar_points=scan)
     labels, labelled = label_sequence(seq)
     assert labels.tolist() == [4, 4, 1, -1, -1, -1]
     assert labelled.tolist() == [True] * 3 + [False] * 3
     with pytest.raises(ValueError, match="hand: the sequence has no lidar"):
-        label_sequence(Sequence(**{**seq.__dict__, "lidar_offsets": None, "lidar_points": None}))
+        label_sequence(Recording(**{**seq.__dict__, "lidar_offsets": None, "lidar_points": None}))
 
 
 def test_points_of_a_mounted_radar_in_the_car_frame_are_labelled_from_that_radar():
     from nlos.autolabel import label_sequence
-    from nlos.datasets import Sequence
+    from nlos.datasets import Recording
     from sim.geometry import to_world
 
     # the scene of test_each_rule_gives_its_class, seen by a radar mounted at (3.7, 0.66), 30 deg
@@ -119,9 +120,9 @@ def test_points_of_a_mounted_radar_in_the_car_frame_are_labelled_from_that_radar
     xy = np.array([[6.0, 0.5], [2.0, 2.75], [10.0, 2.75], [3.05, -1.0], [7.5, 5.0]])
     peds = to_world(np.array([[3.0, -1.0], [4.5, 5.0]]), mount[:2], mount[2])
     pts = np.column_stack([to_world(xy, mount[:2], mount[2]), [0.0, 0.0, 0.0, 1.2, 0.9], np.zeros(5)])
-    seq = Sequence(name="car", ego=None, split=None, layout=None, time=np.array([0.0]), offsets=np.array([0, 5]),
+    seq = Recording(name="car", ego=None, split=None, layout=None, time=np.array([0.0]), offsets=np.array([0, 5]),
                    points=pts, labels=np.zeros(5, dtype=np.int64), odometry=None, pose=None,
-                   radar_mount=np.zeros(3), ped_position=peds[None], lidar_offsets=np.array([0, len(scan)]),
+                   radar_mount=Mount(), ped_position=peds[None], lidar_offsets=np.array([0, len(scan)]),
                    lidar_points=scan, extra={"sensor": np.ones(5, dtype=np.int64),
                                              "sensor_mounts": np.array([[0.0, 0.0, 0.0], mount])})
     # row 0, a radar at the car's origin, would miss the hidden pedestrian's 3rd bounce
@@ -131,16 +132,16 @@ def test_points_of_a_mounted_radar_in_the_car_frame_are_labelled_from_that_radar
 
 def test_a_turning_car_moves_its_mounted_radar():
     from nlos.autolabel import label_sequence
-    from nlos.datasets import Sequence
+    from nlos.datasets import Recording
 
     # the car turns on the spot at 0.5 rad/s; its radar, 3.7 m ahead of the rear axle, moves
     # sideways at 1.85 m/s, so a wall point abeam of the radar approaches it at 1.85 m/s
     t = np.linspace(-10.0, 10.0, 800)
     scan = np.column_stack([t, np.full_like(t, 2.75), np.linspace(0.0, 1.0, len(t))])
     pts = np.array([[3.7, 2.75, 0.5 * 3.7, 0.0]] * 2)
-    seq = Sequence(name="turn", ego="dynamic", split=None, layout=None, time=np.array([0.0, 0.1]),
+    seq = Recording(name="turn", ego="dynamic", split=None, layout=None, time=np.array([0.0, 0.1]),
                    offsets=np.array([0, 1, 2]), points=pts, labels=np.zeros(2, dtype=np.int64), odometry=None,
-                   pose=np.array([[0.0, 0.0, -0.05], [0.0, 0.0, 0.0]]), radar_mount=np.zeros(3),
+                   pose=np.array([[0.0, 0.0, -0.05], [0.0, 0.0, 0.0]]), radar_mount=Mount(),
                    lidar_offsets=np.array([0, 0, len(scan)]), lidar_points=scan,
                    extra={"sensor": np.zeros(2, dtype=np.int64), "sensor_mounts": np.array([[3.7, 0.0, 0.0]])})
     labels, labelled = label_sequence(seq)

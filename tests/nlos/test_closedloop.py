@@ -16,7 +16,7 @@ from nlos.cli import main
 from nlos.closedloop import ClosedLoopConfig, Odometer, OnlineLocalizer, run_episode
 from nlos.data import DataConfig, FrameDataset
 from nlos.datasets import open_dataset
-from nlos.labels import radar_poses, radar_velocity
+from sim.poses import Mount, pose_velocity, sensor_poses
 from nlos.models import ModelConfig
 from nlos.tracer import TracerConfig
 from nlos.train import TrainConfig
@@ -34,7 +34,7 @@ V20 = 20 / 3.6
 
 def test_the_odometer_dead_reckons_a_constant_turn():
     v, w, dt = 5.0, 0.2, 0.1
-    odo = Odometer(np.array([1.0, 2.0, 0.3]), np.array([v, w]), np.array([3.6, 0.0, 0.0]))
+    odo = Odometer(np.array([1.0, 2.0, 0.3]), np.array([v, w]), Mount(3.6))
     for _ in range(30):
         odo.update(np.array([v, w]), dt)
     heading = 0.3 + w * 3.0
@@ -52,8 +52,7 @@ def test_the_online_localizer_builds_the_samples_of_the_offline_pipeline(tiny_da
     offline = FrameDataset([seq], cfg.data, use_camera=True)
     torch.manual_seed(0)
     online = OnlineLocalizer(cfg.build(), cfg, TracerConfig(), CameraConfig(width=64, height=32))
-    mount = seq.radar_mount
-    online.start((mount[0], mount[1], seq.radar_height, math.degrees(mount[2])))
+    online.start(seq.radar_mount)
     pose = np.zeros(3)  # one buffer, moved in place frame by frame, as the closed loop's odometer does
     assert online.radar_velocity() is None
     for k in range(6):
@@ -61,7 +60,7 @@ def test_the_online_localizer_builds_the_samples_of_the_offline_pipeline(tiny_da
         live = online.sample(float(seq.time[k]), seq.points[seq.frame(k)], pose, seq.images[k])
         ref = offline[k]
         if k:
-            v = radar_velocity(radar_poses(seq.odometry, seq.radar_mount), k, seq.time)
+            v = pose_velocity(sensor_poses(seq.odometry, seq.radar_mount), k, seq.time)
             np.testing.assert_allclose(online.radar_velocity(), v, rtol=1e-9)
             assert np.hypot(*v) > 0.5
         assert live.n_query == ref.n_query

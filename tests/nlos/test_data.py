@@ -61,7 +61,7 @@ def test_camera_rays_point_forward_from_the_camera(sequences):
 
 
 @pytest.mark.parametrize("field, value", [("history", 0), ("history", -1), ("surface_past", -1), ("sigma_perp", 0.0),
-                                          ("image_scale", 0.0), ("camera_stride", 0), ("frame_period", -0.1)])
+                                          ("image_scale", 0.0)])
 def test_a_data_configuration_out_of_range_names_its_field(field, value):
     with pytest.raises(ConfigError, match=f"DataConfig: field '{field}'"):
         DataConfig(**{field: value})
@@ -73,14 +73,39 @@ def test_the_surface_splat_is_longer_along_the_surface_than_across():
         DataConfig(sigma_parallel=0.1, sigma_perp=0.2)
 
 
-def test_a_camera_model_casts_its_rays_through_the_encoders_cells():
-    from nlos.models import CAMERA_STRIDE
-    from nlos.train import TrainConfig
+def test_the_age_of_a_point_is_the_time_since_its_frames_timestamp(sequences):
+    """A recording at another frame rate, with jitter, gives the ages its timestamps say."""
+    import dataclasses
 
-    with pytest.raises(ConfigError, match=f"data.camera_stride': expected {CAMERA_STRIDE}"):
-        TrainConfig(data=DataConfig(camera_stride=CAMERA_STRIDE // 2))
-    # a model without the camera branch reads no rays: any stride is its own business
-    assert TrainConfig(data=DataConfig(camera_stride=4), architecture="pointnet2").data.camera_stride == 4
+    seq = sequences[0]
+    rng = np.random.default_rng(3)
+    time = np.cumsum(rng.uniform(0.03, 0.09, seq.n_frames))  # a 15-30 Hz radar with jitter
+    s = FrameDataset([dataclasses.replace(seq, time=time)], CFG)[5]
+    frames = np.repeat([5, 4, 3], np.diff(seq.offsets[[5, 6]]).tolist() + np.diff(seq.offsets[[4, 5]]).tolist()
+                       + np.diff(seq.offsets[[3, 4]]).tolist())
+    np.testing.assert_allclose(s.points[:, 4].numpy(), time[5] - time[frames], atol=1e-6)
+
+
+def test_lift_rays_are_cast_through_the_camera_encoders_cells(sequences):
+    from nlos.models import CAMERA_STRIDE
+
+    seq = sequences[0]
+    rays = FrameDataset([seq], CFG)[0].rays
+    camera = seq.camera_config()
+    assert tuple(rays.shape[:2]) == (camera.height // CAMERA_STRIDE, camera.width // CAMERA_STRIDE)
+
+
+def test_runs_saved_with_the_retired_data_fields_still_load_and_other_values_are_refused():
+    from nlos.checkpoint import RunError
+    from nlos.train import TrainConfig, saved_config
+    from sim.schema import to_dict
+
+    old = to_dict(TrainConfig())
+    old["data"] |= {"camera_stride": 8, "frame_period": 0.1}
+    assert saved_config(old, "old/config.json") == TrainConfig()
+    old["data"]["frame_period"] = 0.2
+    with pytest.raises(RunError, match=r"old/config.json: a retired field with another value: data.frame_period = 0.2"):
+        saved_config(old, "old/config.json")
 
 
 def test_accumulate_moves_past_frames_into_the_newest_and_drops_unknown_poses():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from nlos.bev import BevConfig
-from nlos.labels import local_tangents, splat_surface
+from nlos.surface import local_tangents, splat_surface
 from nlos.tracer import (SOURCE_DIRECT, SOURCE_MIRRORED, Estimates, TracerConfig, merge, standing_relabel, trace,
                          trace_with_walls)
 from sim.labels import Label

@@ -75,7 +75,7 @@ def test_ray_writes_the_files_of_a_local_run(tmp_path, scenes, full, on_ray):
     assert _bytes(tmp_path) == files
 
 
-def _interrupt_after_one(entries, total):
+def _interrupt_after_one(entries, total, desc):
     for entry in entries:
         yield entry
         raise KeyboardInterrupt

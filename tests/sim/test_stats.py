@@ -104,18 +104,34 @@ def test_a_radar_turned_to_the_left():
 # --- realism report ------------------------------------------------------------------------------------
 
 
-def _recording(ego, labels_per_frame, points_per_frame, poses, reflectors, normals):
+@dataclasses.dataclass(frozen=True)
+class _Hand:
+    """A hand-made recording, as the report reads one (:class:`sim.stats.Recording`)."""
+
+    ego: str | None
+    labels: np.ndarray
+    offsets: np.ndarray
+    points: np.ndarray
+    poses: np.ndarray
+    reflectors: np.ndarray | None
+    reflector_normal: np.ndarray | None
+    max_range: float = 5.0
+    fov_deg: float = 60.0
+
+    def radar_trajectory(self) -> np.ndarray:
+        return self.poses
+
+
+def _recording(ego, labels_per_frame, points_per_frame, poses, reflectors, normals) -> Recording:
     counts = [len(lab) for lab in labels_per_frame]
-    return Recording(
+    return _Hand(
         ego=ego,
         labels=np.concatenate([np.asarray(lab, dtype=np.int64) for lab in labels_per_frame]),
         offsets=np.array([0, *np.cumsum(counts)], dtype=np.int64),
-        xy=np.concatenate([np.asarray(p, float).reshape(-1, 2) for p in points_per_frame]),
-        radar_pose=np.asarray(poses, float),
+        points=np.concatenate([np.asarray(p, float).reshape(-1, 2) for p in points_per_frame]),
+        poses=np.asarray(poses, float),
         reflectors=reflectors,
         reflector_normal=normals,
-        max_range=5.0,
-        fov_deg=60.0,
     )
 
 

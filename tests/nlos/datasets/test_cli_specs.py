@@ -89,7 +89,7 @@ def test_reader_configuration_from_a_file_reaches_the_reader(specs, tmp_path, ca
 
     cfg = load_source_config(specs["rosbag"], good)
     seq = open_dataset(specs["rosbag"], config=cfg)[0]
-    assert seq.images is not None and seq.odometry is not None and seq.radar_mount[:2].tolist() == [1.5, 0.2]
+    assert seq.images is not None and seq.odometry is not None and (seq.radar_mount.x, seq.radar_mount.y) == (1.5, 0.2)
     missing = tmp_path / "missing.toml"
     missing.write_text('camera_topic = "/nothing"\n')
     assert main(["stats", specs["rosbag"], "--source-config", str(missing)]) == 2

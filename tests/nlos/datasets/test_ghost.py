@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from nlos.datasets.ghost import CATEGORIES, PRESETS, GhostConfig, decode_label, read_ghost, split_by_scenario
+from sim.poses import Mount
 from sim.dataset import DatasetError
 
 LEFT = (3.739, 0.658, 0.523599)  # documented mounts: x, y (m), yaw (rad)
@@ -160,7 +161,7 @@ def test_original_v11_groups_frames_and_counts_ignored(tmp_path):
     assert seq.extra["instance_id"].tolist() == order
     assert seq.extra["ignored"] == {**dict.fromkeys(CATEGORIES, 0), "ignore": 1,
                                     "lidar_nonfinite": 0, "lidar_unmatched": 0}
-    assert seq.radar_mount.tolist() == [0.0, 0.0, 0.0] and seq.odometry is None and seq.ego is None
+    assert seq.radar_mount == Mount() and seq.odometry is None and seq.ego is None
     assert seq.extra["main_objects"] == ("ped",)
 
 
@@ -233,7 +234,7 @@ def test_explicit_time_unit_and_doppler_sign(tmp_path):
     (seq,) = read_ghost(_write(tmp_path / "a.h5", radar, _lidar([], [])),
                         GhostConfig(time_unit="ms", doppler_sign=-1.0, radar_height_m=0.5))
     np.testing.assert_allclose(seq.time, [0.0, 0.075])
-    assert seq.points[:, 2].tolist() == [-1.5, 2.0] and seq.radar_height == 0.5
+    assert seq.points[:, 2].tolist() == [-1.5, 2.0] and seq.radar_mount == Mount(z=0.5)
 
 
 def test_directory_read_sorted_and_variable_length_sensor_strings(tmp_path):

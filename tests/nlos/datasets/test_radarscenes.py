@@ -12,6 +12,7 @@ from PIL import Image
 
 from nlos.datasets.radarscenes import (DEFAULT_LABEL_MAP, RadarScenesConfig, read_predictions, read_radarscenes,
                                        write_predictions)
+from sim.poses import Mount
 from sim.dataset import DatasetError
 
 # three cycles of the four radars, 61 ms apart; sensor k scans at its own offset in a cycle
@@ -163,7 +164,7 @@ def test_odometry_interpolated_at_frame_times(tmp_path):
     (seq,) = read_radarscenes(write_sequence(tmp_path / "s"), RadarScenesConfig(window_s=0.0))
     # odometry samples every 10 ms, scans between them: the motion is linear, so is the interpolation
     np.testing.assert_allclose(seq.odometry, ego_pose(SCAN_T), atol=1e-9)
-    assert seq.pose is None and np.array_equal(seq.radar_mount, np.zeros(3))
+    assert seq.pose is None and seq.radar_mount == Mount()
 
 
 def test_align_scans_moves_points_to_the_frame_time(tmp_path):

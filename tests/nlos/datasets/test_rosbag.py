@@ -17,6 +17,7 @@ from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from nlos.datasets.rosbag import BagWarning, HeaderStampError, RadarTopic, RosbagConfig, read_rosbag
+from sim.poses import Mount
 from sim.dataset import DatasetError
 
 T0 = 1_700_000_000 * 10**9  # ns
@@ -203,7 +204,7 @@ def test_bag_reads_back(tmp_path, version):
         np.testing.assert_array_equal(got[:, 3], pts[:, 3])
     assert np.all(seq.labels == -1) and seq.labels.dtype == np.int64
     assert seq.extra["ignored"] == {"nonfinite": 1, "doppler_unknown": 0, "rcs_unknown": 0}
-    np.testing.assert_allclose(seq.radar_mount, [1.5, -0.2, np.pi / 2])
+    np.testing.assert_allclose([seq.radar_mount.x, seq.radar_mount.y, seq.radar_mount.yaw], [1.5, -0.2, np.pi / 2])
 
     cam = [nearest(CAMERA_T, t) for t in RADAR_T]
     assert cam[-1] == -1 and all(j >= 0 for j in cam[:-1])
@@ -454,7 +455,7 @@ def test_two_radars_in_one_car_frame(tmp_path, kind):
     np.testing.assert_allclose(seq.time, expected_t * 1e-9, rtol=0, atol=1e-6)
     np.testing.assert_array_equal(seq.extra["scans_per_frame"], [2] * 4)
     np.testing.assert_allclose(seq.extra["sensor_mounts"], [[m[0], m[1], np.radians(m[2])] for m in MOUNTS])
-    assert np.array_equal(seq.radar_mount, np.zeros(3))
+    assert seq.radar_mount == Mount()
     for k, got in enumerate(frames_of(seq)):
         sensor = seq.extra["sensor"][seq.frame(k)]
         np.testing.assert_array_equal(sensor, np.repeat([0, 1], len(SCAN_IDS[k])))

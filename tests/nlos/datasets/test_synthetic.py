@@ -46,7 +46,7 @@ def test_lidar_wall_hits_lie_on_the_reflectors_in_the_radar_frame(lidar_dataset)
         # within the range noise (and facet rounding) of some reflector
         assert np.percentile(segment_distance(hits[:, :2], walls).min(axis=1), 95) < 0.1
         ground = seq.lidar_points[rows][semantic[rows] == 1]
-        assert np.allclose(ground[:, 2], -seq.radar_height, atol=0.1)
+        assert np.allclose(ground[:, 2], -seq.radar_mount.z, atol=0.1)
 
 
 def test_specs_route_by_kind(tmp_path, lidar_dataset):

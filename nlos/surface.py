@@ -1,7 +1,8 @@
-"""Ego-motion compensation and the pseudo ground-truth surface map (paper Eq. 12-13).
+"""The pseudo ground-truth surface map (paper Eq. 12-13): local tangents of the accumulated
+first-bounce surface points and their anisotropic Gaussian splat on the BEV grid.
 
-All functions are pure numpy. Poses are ``[x, y, yaw]`` in the world (m, rad); radar points are
-in the radar frame of their own frame (x forward, y left, m).
+All functions are pure numpy; points are in the radar frame (x forward, y left, m). Moving points
+between poses is :func:`sim.poses.compensate`.
 """
 
 from __future__ import annotations
@@ -9,35 +10,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from sim.geometry import to_local, to_world
 
 from .bev import BevConfig
 
-__all__ = ["radar_poses", "radar_velocity", "compensate", "local_tangents", "splat_surface"]
-
-
-def radar_poses(ego_poses: np.ndarray, mount: np.ndarray) -> np.ndarray:
-    """Radar poses (F, 3) from ego poses (F, 3) and the radar mount ``[x, y, yaw]`` (ego frame)."""
-    return np.column_stack([to_world(np.asarray(mount[:2], dtype=np.float64), ego_poses[:, :2], ego_poses[:, 2]),
-                            ego_poses[:, 2] + mount[2]])
-
-
-def radar_velocity(poses: np.ndarray, k: int, time: np.ndarray) -> np.ndarray:
-    """Radar velocity (2,) in its own frame at frame ``k`` from radar poses (F, 3) and frame times
-    (F,) s, m/s (backward difference; forward at the first frame, zero for a single frame)."""
-    j = max(k - 1, 0)
-    if j == k:
-        j, k = k, min(k + 1, len(poses) - 1)
-    if j == k or not time[k] > time[j]:
-        return np.zeros(2)
-    return to_local((poses[k, :2] - poses[j, :2]) / (time[k] - time[j]), np.zeros(2), poses[k, 2])
-
-
-def compensate(xy: np.ndarray, source: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Points (n, 2) seen from radar pose ``source`` re-expressed in the frame of pose ``target``;
-    poses ``[x, y, yaw]`` (3,) for all points or (n, 3) one per point."""
-    world = to_world(xy, source[..., :2], source[..., 2])
-    return to_local(world, target[..., :2], target[..., 2])
+__all__ = ["local_tangents", "splat_surface"]
 
 
 def local_tangents(xy: np.ndarray, radius: float) -> np.ndarray:
