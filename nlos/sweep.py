@@ -230,8 +230,9 @@ def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: S
                        cluster="scenario")
         rows.append(_row(value, loc, loc.early, sequences))
         r = loc.scores["proposed"]
+        scored = frames if cfg.grow_on == "scored" else scored_nlos_frames(sequences, cfg.bench.min_points)
         log(f"{param} = {value}: {len(sequences)} scenarios, {rows[-1]['window.nlos_pedestrian_frames']} NLOS-observed and "
-            f"{scored_nlos_frames(sequences, cfg.bench.min_points)} scored NLOS pedestrian-frames"
+            f"{scored} scored NLOS pedestrian-frames"
             f"{' (fewer than asked for: max_scenarios reached)' if frames < cfg.min_nlos_frames else ''}, physical lead "
             f"{rows[-1]['window.lead_median_s']:.2f} s (median), NLOS recall {r['static']['nlos_recall']:.2f} static / {r['dynamic']['nlos_recall']:.2f} dynamic, "
             f"NLOS error {r['static']['nlos_error_m']:.2f} / {r['dynamic']['nlos_error_m']:.2f} m, "
