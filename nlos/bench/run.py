@@ -25,7 +25,8 @@ from sim.stats import realism_report
 
 from ..closedloop import ClosedLoopConfig, run_closed_loop
 from ..datasets import Recording, open_dataset
-from ..train import HELD_OUT, TrainConfig, ablation_configs
+from ..ablations import ablation_configs
+from ..train import HELD_OUT, TrainConfig
 from .config import BenchConfig
 from .figures import draw_frame
 from .localize import Localization, localize

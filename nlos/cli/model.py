@@ -117,7 +117,8 @@ def _ablate_arguments(p: argparse.ArgumentParser) -> None:
 
 def ablate(args: argparse.Namespace) -> int:
     from ..checkpoint import claim_run
-    from ..train import ablation_configs, ablation_text, load_train_config, train as run_training
+    from ..ablations import ablation_configs, ablation_text
+    from ..train import load_train_config, train as run_training
 
     variants = ablation_configs(load_train_config(args.config, quick=args.quick), args.which)
     for name in variants:
