@@ -21,7 +21,11 @@ the time the car needs to stop plus ``brake_margin`` until it is back above ``wa
 the car stands), and the driver drives otherwise.
 
 :func:`run_closed_loop` runs every policy over the same seeded scenarios at each ego speed and
-scores, per policy and speed: the collision rate; the minimum true time to collision (ground
+scores, per policy and speed: the collision rate (with its Wilson interval, and the exact
+McNemar p-value of the paired episodes against LOS-only); the mean impact speed of the
+collisions (the ego's speed at contact, km/h: the pedestrian crosses, so it is the relative speed
+along the ego's path); the Euro NCAP 2026 score of the impact speeds (:mod:`nlos.ncap`); the
+minimum true time to collision (ground
 truth against the true ego, capped at the horizon, 0 for a collision), averaged over episodes;
 the warning lead over LOS-only (the time of its first true warning minus the policy's, over the
 scenarios where both gave one; a true warning is one that is not false); false warnings per km (warning onsets with no pedestrian truly on a
@@ -56,9 +60,10 @@ from sim.sampler import SamplerConfig
 from sim.scenario import ScenarioSpec
 from sim.schema import ConfigError, Schema, spec, to_dict
 
-from .tables import jsonable, write_table
+from .tables import Interval, jsonable, write_table
 from .data import Sample, accumulate, camera_rays, make_sample
-from .metrics import LocalizationScore, TrackScore, supported
+from . import ncap
+from .metrics import LocalizationScore, TrackScore, mcnemar_exact, supported, wilson_interval
 from .localizers import FrameInputs, Proposed, locate
 from .models import CAMERA_STRIDE
 from .tracer import SOURCE_DIRECT, Estimates, TracerConfig
@@ -71,7 +76,7 @@ __all__ = ["POLICIES", "ClosedLoopConfig", "Odometer", "OnlineLocalizer", "Episo
 #: The policies, in the order of the tables.
 POLICIES = ("no_aeb", "los_only", "nlos_aware", "oracle")
 #: The metrics of every policy and speed.
-METRICS = ("collision_rate", "min_ttc_s", "warning_lead_s", "false_warnings_per_km")
+METRICS = ("collision_rate", "impact_speed_kmh", "ncap_score", "min_ttc_s", "warning_lead_s", "false_warnings_per_km")
 
 
 @dataclass(frozen=True)
@@ -336,14 +341,20 @@ def _summaries(results: dict, cfg: ClosedLoopConfig) -> dict:
     """Per policy and metric, the value per speed (km/h); see the module docstring."""
     out: dict = {}
     for policy, by_speed in results.items():
-        out[policy] = {m: {} for m in (*METRICS, "warning_lead_scenarios", "episodes", "km")}
+        out[policy] = {m: {} for m in (*METRICS, "collision_interval", "paired_p", "warning_lead_scenarios", "episodes", "km")}
         for speed, eps in by_speed.items():
             key = f"{speed:g}"
             km = sum(e.distance for e in eps) / 1000.0
             leads = [base.first_warning - e.first_warning for e, base in zip(eps, results.get("los_only", {}).get(speed, []))
                      if e.first_warning is not None and base.first_warning is not None]
             o = out[policy]
-            o["collision_rate"][key] = float(np.mean([e.collided for e in eps]))
+            collided = np.array([e.collided for e in eps], dtype=bool)
+            impact_kmh = np.where(collided, [e.impact_speed * 3.6 for e in eps], 0.0)
+            o["collision_rate"][key] = float(np.mean(collided))
+            o["collision_interval"][key] = list(wilson_interval(int(collided.sum()), len(eps)))
+            o["paired_p"][key] = _paired_p(collided, results.get("los_only", {}).get(speed, []))
+            o["impact_speed_kmh"][key] = float(np.mean(impact_kmh[collided])) if collided.any() else float("nan")
+            o["ncap_score"][key] = ncap.score(speed, impact_kmh)
             o["min_ttc_s"][key] = float(np.mean([e.min_ttc for e in eps]))
             o["warning_lead_s"][key] = float(np.mean(leads)) if leads else float("nan")
             o["warning_lead_scenarios"][key] = len(leads)
@@ -351,6 +362,23 @@ def _summaries(results: dict, cfg: ClosedLoopConfig) -> dict:
             o["episodes"][key] = len(eps)
             o["km"][key] = km
     return out
+
+
+def _cell(summary: dict, metric: str, speed: float):
+    """One table cell: the collision rate with its interval, any other metric as it is."""
+    key = f"{speed:g}"
+    if metric == "collision_rate":
+        return Interval(summary[metric][key], *summary["collision_interval"][key])
+    return summary[metric][key]
+
+
+def _paired_p(collided: np.ndarray, base: list[EpisodeResult]) -> float:
+    """The exact McNemar p-value of a policy's collisions against LOS-only's on the same
+    scenarios (NaN without LOS-only)."""
+    if len(base) != len(collided):
+        return float("nan")
+    theirs = np.array([e.collided for e in base], dtype=bool)
+    return mcnemar_exact(int((theirs & ~collided).sum()), int((collided & ~theirs).sum()))
 
 
 def _plot(out: Path, summary: dict, speeds: tuple[float, ...]) -> list[str]:
@@ -364,7 +392,12 @@ def _plot(out: Path, summary: dict, speeds: tuple[float, ...]) -> list[str]:
     for metric in METRICS:
         fig, ax = plt.subplots(figsize=(5, 3.4))
         for policy, o in summary.items():
-            ax.plot(speeds, [o[metric][f"{v:g}"] for v in speeds], marker="o", label=policy)
+            values = np.array([o[metric][f"{v:g}"] for v in speeds], dtype=float)
+            if metric == "collision_rate":  # with the Wilson intervals
+                lo, hi = np.array([o["collision_interval"][f"{v:g}"] for v in speeds], dtype=float).T
+                ax.errorbar(speeds, values, yerr=[values - lo, hi - values], marker="o", capsize=3, label=policy)
+            else:
+                ax.plot(speeds, values, marker="o", label=policy)
         ax.set_xlabel("ego speed (km/h)")
         ax.set_ylabel(metric)
         ax.grid(alpha=0.3)
@@ -410,12 +443,14 @@ def run_closed_loop(run: str | Path | None, out: str | Path | None, cfg: ClosedL
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        columns = ["policy", "speed (km/h)", *METRICS, "episodes"]
-        rows = [[p, v, *(summary[p][m][f"{v:g}"] for m in METRICS), summary[p]["episodes"][f"{v:g}"]]
-                for p in cfg.policies for v in cfg.speeds_kmh]
+        columns = ["policy", "speed (km/h)", *METRICS, "paired p (vs LOS-only)", "episodes"]
+        rows = [[p, v, *(_cell(summary[p], m, v) for m in METRICS), summary[p]["paired_p"][f"{v:g}"],
+                 summary[p]["episodes"][f"{v:g}"]] for p in cfg.policies for v in cfg.speeds_kmh]
         write_table(out, "closed_loop", f"Closed loop: AEB policies, {cfg.scenarios} scenarios per speed, seed {cfg.seed}",
                     columns, rows, f"warning lead: of the first true warning, over LOS-only, where both gave one; min TTC "
-                    f"capped at {cfg.horizon:g} s.")
+                    f"capped at {cfg.horizon:g} s; collision rates with their 95 % Wilson intervals; paired p: exact McNemar "
+                    f"test of the policy's collisions against LOS-only's on the same scenarios; impact speed: mean over the "
+                    f"collisions; NCAP score: Euro NCAP 2026 bands of the impact speeds.")
         figures["figures"] = _plot(out, summary, cfg.speeds_kmh)
         record = jsonable({**figures, "run": str(run) if run else None, "config": to_dict(cfg), "git_commit": git_commit(),
                            "versions": versions()})

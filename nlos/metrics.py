@@ -8,7 +8,8 @@ import numpy as np
 from sim.labels import LABEL_NAMES
 
 __all__ = ["supported", "confusion", "point_metrics", "surface_metrics", "match", "gated_assignment", "ratio_interval", "macro_f1_interval",
-           "LocalizationScore", "reflector_errors", "EarlyDetection", "TrackScore", "recall_lift", "report_text"]
+           "LocalizationScore", "reflector_errors", "EarlyDetection", "TrackScore", "recall_lift", "report_text",
+           "wilson_interval", "mcnemar_exact"]
 
 #: Bootstrap resamples of the confidence intervals, and their seed (intervals are reproducible).
 BOOTSTRAP_RESAMPLES = 2000
@@ -116,6 +117,26 @@ def ratio_interval(numerator: np.ndarray, denominator: np.ndarray, level: float 
         return float("nan"), float("nan")
     lo, hi = np.quantile(ratios, [(1 - level) / 2, (1 + level) / 2])
     return float(lo), float(hi)
+
+
+def wilson_interval(successes: int, trials: int, level: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a rate ``successes / trials`` (NaN for no trials): unlike the
+    bootstrap it stays informative at 0 or all successes in a few trials."""
+    from scipy.stats import binomtest
+
+    if trials == 0:
+        return float("nan"), float("nan")
+    ci = binomtest(int(successes), int(trials)).proportion_ci(confidence_level=level, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def mcnemar_exact(only_first: int, only_second: int) -> float:
+    """Two-sided exact McNemar p-value of paired binary outcomes from their discordant pairs: the
+    pairs where only the first policy had the event and where only the second had it (1 with none)."""
+    from scipy.stats import binomtest
+
+    discordant = int(only_first) + int(only_second)
+    return 1.0 if discordant == 0 else float(binomtest(int(only_first), discordant, 0.5).pvalue)
 
 
 def macro_f1_interval(confusions: np.ndarray, level: float = 0.95, resamples: int = BOOTSTRAP_RESAMPLES,

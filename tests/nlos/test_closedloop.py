@@ -107,9 +107,13 @@ def test_closedloop_writes_its_table_and_needs_a_run_for_the_tracked_policies(tm
     table = json.loads((out / "closed_loop.json").read_text())
     assert [r[0] for r in table["rows"]] == ["no_aeb", "oracle"]
     record = json.loads((out / "closed_loop_run.json").read_text())
-    assert set(record["oracle"]) >= {"collision_rate", "min_ttc_s", "warning_lead_s", "false_warnings_per_km"}
+    from nlos.closedloop import METRICS
+
+    assert set(record["oracle"]) >= {*METRICS, "collision_interval", "paired_p"}
     assert list(record["oracle"]["collision_rate"]) == ["20"]
-    assert len(record["figures"]) == 4 and all((out / f).exists() for f in record["figures"])
+    # without LOS-only there is nothing to pair with
+    assert record["oracle"]["paired_p"]["20"] is None
+    assert len(record["figures"]) == len(METRICS) and all((out / f).exists() for f in record["figures"])
     assert main(["closedloop", "--policies", "nlos_aware", "--out", str(tmp_path / "x")]) == 2
     assert "need a trained run" in capsys.readouterr().err
 
@@ -117,3 +121,28 @@ def test_closedloop_writes_its_table_and_needs_a_run_for_the_tracked_policies(tm
 def test_an_unknown_policy_is_a_configuration_error():
     with pytest.raises(ValueError, match=r"policies\[1\]': expected one of 'no_aeb'.*got 'brake_always'"):
         dataclasses.replace(ClosedLoopConfig(), policies=("oracle", "brake_always"))
+
+
+def test_the_summary_scores_collisions_impacts_and_the_paired_test_by_hand():
+    from nlos.closedloop import EpisodeResult, _summaries
+    from nlos.metrics import wilson_interval
+
+    def episode(collided: bool, impact_kmh: float = 0.0) -> EpisodeResult:
+        return EpisodeResult(collided, impact_kmh / 3.6, 100.0, 50, None, 0, 1.0, 0.1)
+
+    # 8 paired scenarios at 40 km/h: LOS-only hits in 0-4, NLOS-aware in 3 only (and more softly)
+    los = [episode(True, 35.0), episode(True, 12.0), episode(True, 5.0), episode(True, 25.0), episode(True, 15.0),
+           episode(False), episode(False), episode(False)]
+    nlos = [episode(False), episode(False), episode(False), episode(True, 8.0), episode(False), episode(False),
+            episode(False), episode(False)]
+    out = _summaries({"los_only": {40.0: los}, "nlos_aware": {40.0: nlos}}, ClosedLoopConfig())
+    ours, theirs = out["nlos_aware"], out["los_only"]
+    assert ours["collision_rate"]["40"] == 1 / 8 and theirs["collision_rate"]["40"] == 5 / 8
+    assert ours["collision_interval"]["40"] == list(wilson_interval(1, 8))
+    # discordant pairs: 4 scenarios only LOS-only hit, none only NLOS-aware: p = 2 / 2^4
+    assert ours["paired_p"]["40"] == pytest.approx(2 / 16) and theirs["paired_p"]["40"] == 1.0
+    assert ours["impact_speed_kmh"]["40"] == pytest.approx(8.0)
+    assert theirs["impact_speed_kmh"]["40"] == pytest.approx((35 + 12 + 5 + 25 + 15) / 5)
+    # at 40 km/h: red (35, 25), brown (12, 15), orange (5), green (3 avoided) for LOS-only
+    assert theirs["ncap_score"]["40"] == pytest.approx((0 + 0.25 + 0.5 + 0 + 0.25 + 3 * 1.0) / 8)
+    assert ours["ncap_score"]["40"] == pytest.approx((7 * 1.0 + 0.5) / 8)

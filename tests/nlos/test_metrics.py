@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -156,3 +158,26 @@ def test_an_instance_is_supported_by_its_own_selected_points_only():
     # 0 owns two selected points (a third is masked), 1 two, 2 one; unowned points (-1) count for no one
     assert supported(instance, mask, 4, 2).tolist() == [True, True, False, False]
     assert supported(instance, mask, 3, 1).tolist() == [True, True, True]
+
+
+def test_the_wilson_interval_of_a_small_sample_matches_the_formula():
+    from nlos.metrics import wilson_interval
+
+    z = 1.959963984540054
+    for k, n in [(0, 5), (7, 25), (5, 5)]:
+        p = k / n
+        centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+        half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+        np.testing.assert_allclose(wilson_interval(k, n), (centre - half, centre + half), atol=1e-9)
+    assert wilson_interval(0, 5)[1] == pytest.approx(0.4345, abs=1e-4)  # LOS-only's 0/5
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))
+
+
+def test_the_exact_mcnemar_test_on_a_worked_example():
+    from nlos.metrics import mcnemar_exact
+
+    # 10 discordant pairs, 1 against 9: p = 2 (C(10,0) + C(10,1)) / 2^10
+    assert mcnemar_exact(1, 9) == pytest.approx(22 / 1024)
+    assert mcnemar_exact(9, 1) == pytest.approx(22 / 1024)
+    assert mcnemar_exact(5, 5) == pytest.approx(1.0)
+    assert mcnemar_exact(0, 0) == 1.0
