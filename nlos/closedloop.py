@@ -184,9 +184,11 @@ class OnlineLocalizer:
 
 @dataclass
 class EpisodeResult:
-    """One episode: whether and how fast it collided, the distance driven (m), the steps, the
+    """One episode: whether and how fast it collided (m/s), the distance driven (m), the steps, the
     first true warning (s; None: none), the warning onsets that were false, the smallest true time to
-    collision (s, capped at the horizon) and the wall time of the steps (s)."""
+    collision (s, capped at the horizon) and the wall time of the steps (s); what explains a
+    collision: the pedestrian hit (-1: none), when the AEB first braked (s; None: never) and the
+    perceived and the true time to collision then (s)."""
 
     collided: bool
     impact_speed: float
@@ -196,6 +198,10 @@ class EpisodeResult:
     false_warnings: int
     min_ttc: float
     wall_s: float
+    pedestrian: int = -1
+    brake_onset: float | None = None
+    brake_ttc: float | None = None
+    brake_true_ttc: float | None = None
 
 
 @dataclass
@@ -250,6 +256,7 @@ def run_episode(env: RadarEnv, seed: int, policy: str, cfg: ClosedLoopConfig, lo
         localizer.start(ego.mount)
     warnings, true_ttc = [], []
     collided, impact, steps, wall, braking = False, 0.0, 0, 0.0, False
+    hit, onset = -1, None  # onset: (time, perceived and true time to collision) of the first braking
     while True:
         t0 = time.perf_counter()
         now = info["time"]
@@ -285,18 +292,20 @@ def run_episode(env: RadarEnv, seed: int, policy: str, cfg: ClosedLoopConfig, lo
         braking = ttc < (cfg.warning_ttc if braking else odo.speed / env_cfg.max_brake + cfg.brake_margin)
         if braking:
             accel = -env_cfg.max_brake
+            onset = onset or (now, ttc, true_ttc[-1])
         obs, _, terminated, truncated, info = env.step(np.array([accel], dtype=np.float32))
         odo.update(obs["odometry"], env.dt)
         steps += 1
         wall += time.perf_counter() - t0
         if info["collision"]:
-            collided, impact = True, info["impact_speed"]
+            collided, impact, hit = True, info["impact_speed"], int(info["collided_with"])
         if terminated or truncated:
             break
     true_ttc = np.array(true_ttc)
     first, false = _warnings(warnings, true_ttc, max(1, int(round(cfg.false_window / env.dt))), env.dt)
     return EpisodeResult(collided, float(impact), float(info["route_s"]), steps, first, false,
-                         0.0 if collided else float(min(true_ttc.min(initial=math.inf), cfg.horizon)), wall)
+                         0.0 if collided else float(min(true_ttc.min(initial=math.inf), cfg.horizon)), wall, hit,
+                         *(float(v) for v in onset or ()))
 
 
 def _score_step(scores: TrackingScores, info: dict, seed: int, estimates: np.ndarray, tracks: np.ndarray,
@@ -414,8 +423,8 @@ def run_closed_loop(run: str | Path | None, out: str | Path | None, cfg: ClosedL
                     scenes: list | None = None, families: tuple[str, ...] = (), progress: Progress = silent) -> dict:
     """Every policy of ``cfg.policies`` over the same seeded scenarios at every speed (see the
     module docstring); the tracked policies need ``run`` (a trained run). Writes
-    ``OUT/closed_loop.md``, ``.csv``, ``.json`` (the table), ``closed_loop_run.json`` (with the
-    configuration, commit and versions) and one PNG per metric when ``out`` is given; returns the
+    ``OUT/closed_loop.md``, ``.csv``, ``.json`` (the table), ``closed_loop_run.json`` (with every
+    episode's :class:`EpisodeResult`, the configuration, commit and versions) and one PNG per metric when ``out`` is given; returns the
     figures: per policy and metric, a value per speed (km/h), plus ``tracking`` and ``steps_per_s``
     (closed-loop steps per second of each policy, perception included)."""
     git_commit()  # the code this run starts on is what its record names
@@ -452,8 +461,10 @@ def run_closed_loop(run: str | Path | None, out: str | Path | None, cfg: ClosedL
                     f"test of the policy's collisions against LOS-only's on the same scenarios; impact speed: mean over the "
                     f"collisions; NCAP score: Euro NCAP 2026 bands of the impact speeds.")
         figures["figures"] = _plot(out, summary, cfg.speeds_kmh)
-        record = jsonable({**figures, "run": str(run) if run else None, "config": to_dict(cfg), "git_commit": git_commit(),
-                           "versions": versions()})
+        episodes = {p: {f"{v:g}": [dataclasses.asdict(e) for e in eps] for v, eps in by_speed.items()}
+                    for p, by_speed in results.items()}
+        record = jsonable({**figures, "episodes": episodes, "run": str(run) if run else None, "config": to_dict(cfg),
+                           "git_commit": git_commit(), "versions": versions()})
         (out / "closed_loop_run.json").write_text(json.dumps(record, indent=1) + "\n")
     return jsonable(figures)
 

@@ -88,6 +88,7 @@ def test_the_oracle_brakes_for_the_crossing_pedestrian_that_the_driver_alone_hit
     # the first frame after 2.15 s; the pedestrian (y = -0.58 m) in front of the car
     assert alone.collided and alone.steps == 22 and alone.first_warning is None and alone.min_ttc == 0.0
     assert alone.impact_speed == pytest.approx(V20, rel=0.03)  # the driver holds the speed the odometry reads
+    assert alone.pedestrian == 0 and alone.brake_onset is None  # hit the crossing pedestrian, never braked
     aeb = run_episode(env, 0, "oracle", cfg, scenario=_crossing())
     assert not aeb.collided and aeb.false_warnings == 0
     # from the start the pedestrian is on a collision course 2.15 s ahead (< the 3 s threshold)
@@ -96,6 +97,10 @@ def test_the_oracle_brakes_for_the_crossing_pedestrian_that_the_driver_alone_hit
     # 1.25 s), and again whenever the driver's speeding up brings it back under that threshold
     assert 1.0 < aeb.min_ttc < 1.25 + 0.02
     assert aeb.steps == 40  # it waits and drives on once the pedestrian is past: the scenario's 4 s
+    # it first brakes at 0.9 s, with about 1.25 s to go (the oracle perceives the true pedestrian; its
+    # own position is dead-reckoned, so the perceived and the true time differ by the odometry's error)
+    assert aeb.pedestrian == -1 and aeb.brake_onset == pytest.approx(0.9)
+    assert 1.2 < aeb.brake_ttc < 1.29 and 1.2 < aeb.brake_true_ttc < 1.29
 
 
 def test_closedloop_writes_its_table_and_needs_a_run_for_the_tracked_policies(tmp_path, capsys):
@@ -114,6 +119,10 @@ def test_closedloop_writes_its_table_and_needs_a_run_for_the_tracked_policies(tm
     # without LOS-only there is nothing to pair with
     assert record["oracle"]["paired_p"]["20"] is None
     assert len(record["figures"]) == len(METRICS) and all((out / f).exists() for f in record["figures"])
+    # every episode is kept, with what explains a collision
+    (episode,) = record["episodes"]["oracle"]["20"]
+    assert set(episode) >= {"collided", "impact_speed", "pedestrian", "brake_onset", "brake_ttc", "brake_true_ttc"}
+    assert (episode["pedestrian"] >= 0) == episode["collided"]
     assert main(["closedloop", "--policies", "nlos_aware", "--out", str(tmp_path / "x")]) == 2
     assert "need a trained run" in capsys.readouterr().err
 
