@@ -226,10 +226,24 @@ def render_bev(fs: FreeSpace, frame: RadarFrame, footprint: np.ndarray, pedestri
 # --- the stateful shell ----------------------------------------------------------------------
 
 
+def _acceleration(action) -> float:
+    """The one finite acceleration (m/s^2) of an action of the action space's shape (1,)."""
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"action: expected one acceleration (m/s^2) of shape (1,), got {action!r}") from None
+    if a.shape != (1,):
+        raise ValueError(f"action: expected one acceleration (m/s^2) of shape (1,), got shape {a.shape}")
+    if not np.isfinite(a[0]):
+        raise ValueError(f"action: expected a finite acceleration (m/s^2), got {a[0]}")
+    return float(a[0])
+
+
 @dataclass
 class _Episode:
     """What one episode holds: its seed, scenario, simulator, free space, where the junction is
-    passed (m along the route), the ego's speed knots so far, the odometry's errors, the step."""
+    passed (m along the route), the ego's speed knots so far, the odometry's errors, the step,
+    and whether it has ended (terminated or truncated)."""
 
     seed: int
     scenario: ScenarioSpec
@@ -240,6 +254,7 @@ class _Episode:
     odo_scale: float
     odo_bias: float
     k: int = 0
+    ended: bool = False
     camera: Camera | None = None
     lighting: Lighting | None = None
     appearance: Appearance | None = None
@@ -337,7 +352,9 @@ class RadarEnv(gym.Env):
         ep, cfg = self._ep, self.config
         if ep is None:
             raise RuntimeError("call reset() before step()")
-        accel = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -cfg.max_brake, cfg.max_accel))
+        if ep.ended:
+            raise RuntimeError("the episode has ended (terminated or truncated): call reset() before step()")
+        accel = float(np.clip(_acceleration(action), -cfg.max_brake, cfg.max_accel))
         t0 = ep.k * self.dt
         ep.k += 1
         t = ep.k * self.dt
@@ -362,6 +379,7 @@ class RadarEnv(gym.Env):
                              impact if collided_with >= 0 else None)
         obs = self._observe(ego)
         info = self._info(ego, accel=accel, collided_with=collided_with, impact=impact, passed=passed)
+        ep.ended = terminated or truncated
         return obs, reward, terminated, truncated, info
 
     # --- observation and info ----------------------------------------------------------------

@@ -244,3 +244,25 @@ def test_stable_baselines3_checks_the_environment_and_ppo_trains_on_it():
     assert model.num_timesteps >= 2048
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
     assert action in env.action_space
+
+
+@pytest.mark.parametrize("action", [np.array([np.nan], dtype=np.float32), np.zeros(3, dtype=np.float32),
+                                    np.zeros((2, 2), dtype=np.float32), None, "brake"])
+def test_an_action_outside_the_action_space_is_refused(action):
+    env = RadarEnv(config=FAST)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action: expected"):
+        env.step(action)
+
+
+def test_stepping_after_the_end_raises_until_the_next_reset():
+    env = RadarEnv(config=FAST)
+    env.reset(seed=0)
+    done = False
+    while not done:
+        _, _, terminated, truncated, _ = env.step(np.zeros(1, dtype=np.float32))
+        done = terminated or truncated
+    with pytest.raises(RuntimeError, match="the episode has ended"):
+        env.step(np.zeros(1, dtype=np.float32))
+    env.reset(seed=1)
+    env.step(np.zeros(1, dtype=np.float32))
