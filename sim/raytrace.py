@@ -40,6 +40,21 @@ def is_nlos(origin_xy: np.ndarray, targets_xy: np.ndarray, reflectors: Reflector
     return crosses_any(starts, targets_xy, reflectors.p0, reflectors.p1)
 
 
+def _points3(value, name: str, single: bool) -> np.ndarray:
+    """A finite point (3,) (``single``) or points (n, 3), world frame (m); anything else is a
+    ValueError naming the argument."""
+    try:
+        points = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected {'a point (3,)' if single else 'points (n, 3)'} in metres, got {value!r}") from None
+    if single and points.shape != (3,) or not single and (points.ndim != 2 or points.shape[1] != 3):
+        raise ValueError(f"{name}: expected {'a point of shape (3,)' if single else 'points of shape (n, 3)'} in metres, "
+                         f"got shape {points.shape}")
+    if not np.isfinite(points).all():
+        raise ValueError(f"{name}: expected finite coordinates (m), got {points[~np.isfinite(points).all(axis=-1)][:1]}")
+    return points
+
+
 @dataclass(frozen=True)
 class _Legs:
     """Candidate paths of one order m (p of them) with their m + 1 legs.
@@ -126,13 +141,14 @@ class Tracer:
             clearance: (t,) metres before each target that are not tested for occlusion.
             max_length: (t,) or scalar; longer paths are dropped before visibility tests.
         """
-        origin = np.asarray(origin, dtype=np.float64)
-        targets = np.asarray(targets, dtype=np.float64).reshape(-1, 3)
+        origin, targets = _points3(origin, "origin", single=True), _points3(targets, "targets", single=False)
+        if isinstance(max_reflections, bool) or not isinstance(max_reflections, (int, np.integer)) or max_reflections < 0:
+            raise ValueError(f"max_reflections: expected an integer >= 0, got {max_reflections!r}")
         max_length = np.broadcast_to(np.asarray(max_length, dtype=np.float64), (len(targets),))
         z = np.append(targets[:, 2], origin[2])
         reach = float(max_length.max(initial=0.0))
-        beams = self.beams(origin, max(max_reflections, 0), (z.min(), z.max()), reach)
-        return self._paths(origin, targets, max(max_reflections, 0), [(b, None) for b in beams], dynamic, clearance, max_length)
+        beams = self.beams(origin, max_reflections, (z.min(), z.max()), reach)
+        return self._paths(origin, targets, max_reflections, [(b, None) for b in beams], dynamic, clearance, max_length)
 
     def _paths(self, origin, targets, R, orders, dynamic, clearance, max_length, facing=None) -> SpecularPaths:
         """:meth:`specular_paths` through precomputed beams (computed for these heights or wider).

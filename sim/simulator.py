@@ -270,6 +270,11 @@ class Simulator:
         ``ego``: the ego's motion, when it is not the scenario's own (a closed-loop controller
         drives the scenario's route at speeds of its choosing, :mod:`sim.env`).
         """
+        # the last frame of a closed-loop episode may fall up to a frame period past the duration
+        latest = self.scenario.duration + 1.0 / self.config.radar.frame_rate_hz
+        if not 0.0 <= t <= latest:
+            raise ValueError(f"t: expected a time in [0, {latest:g}] s (the scenario's {self.scenario.duration:g} s and a "
+                             f"frame), got {t}")
         ego = self.ego if ego is None else ego
         radar, yaw, v_radar = ego.radar_state(t)
         bodies = self.bodies(t)

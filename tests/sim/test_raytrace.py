@@ -322,3 +322,17 @@ def test_reflection_height_follows_the_unfolded_path():
     # with the target at the radar height the reflection would be at 0.6 m, above the wall
     above = tracer.specular_paths(radar, np.array([[3.0, 4.0, 0.6]]), 1)
     assert np.all(above.n_reflections == 0)
+
+
+@pytest.mark.parametrize(("origin", "targets", "order", "message"), [
+    ([0.0, 0.0, H], np.zeros((3, 2)), 2, r"targets: expected points of shape \(n, 3\)"),
+    ([0.0, 0.0], np.zeros((1, 3)), 2, r"origin: expected a point of shape \(3,\)"),
+    ([np.nan, 0.0, H], np.zeros((1, 3)), 2, "origin: expected finite coordinates"),
+    ([1e308 * 10, 0.0, H], np.zeros((1, 3)), 2, "origin: expected finite coordinates"),
+    ([0.0, 0.0, H], [[1.0, 2.0, np.inf]], 2, "targets: expected finite coordinates"),
+    ([0.0, 0.0, H], np.zeros((1, 3)), -1, "max_reflections: expected an integer >= 0"),
+    ([0.0, 0.0, H], np.zeros((1, 3)), 1.5, "max_reflections: expected an integer >= 0"),
+])
+def test_bad_path_queries_are_refused_by_name(tracer_b1, origin, targets, order, message):
+    with pytest.raises(ValueError, match=message):
+        tracer_b1.specular_paths(np.array(origin), np.array(targets), order)

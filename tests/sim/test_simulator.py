@@ -150,3 +150,12 @@ def test_pedestrian_points_name_their_pedestrian_object(b1):
         assert n_obj + i in row.tolist()
         # pedestrian chains get pedestrian classes (or none beyond order 3)
         assert label in (Label.NONE, Label.FIRST, Label.SECOND, Label.THIRD)
+
+
+@pytest.mark.parametrize("t", [-5.0, -1e-6, 1e6, math.nan])
+def test_a_frame_outside_the_scenario_is_refused(b1_static, t):
+    with pytest.raises(ValueError, match=r"t: expected a time in \[0, "):
+        b1_static.frame(t, np.random.default_rng(0))
+    # the scenario's last frame and the closed loop's overshoot by less than a frame are fine
+    last = b1_static.scenario.duration
+    assert b1_static.frame(last, np.random.default_rng(0)).time == last
