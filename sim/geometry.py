@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "WORLD_EXTENT",
     "rot2",
     "left_normal",
     "cross2",
@@ -21,6 +22,11 @@ __all__ = [
     "to_local",
     "to_world",
 ]
+
+
+#: How far from the origin (m) any coordinate of a scene, a pose or a query may lie: Embree works
+#: in float32, which still resolves a millimetre at 10 km.
+WORLD_EXTENT = 10_000.0
 
 
 def rot2(yaw: float | np.ndarray) -> np.ndarray:

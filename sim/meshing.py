@@ -87,8 +87,12 @@ def _oriented_box(a: np.ndarray, b: np.ndarray, width: float, side: float) -> np
     return np.array([a + lo * left, b + lo * left, b + hi * left, a + hi * left])
 
 
-def _pieces(length: float, gaps: tuple[tuple[float, float], ...]) -> list[tuple[float, float]]:
-    """Intervals of ``[0, length]`` left after removing the gaps."""
+def _pieces(length: float, gaps: tuple[tuple[float, float], ...], where: str) -> list[tuple[float, float]]:
+    """Intervals of ``[0, length]`` left after removing the gaps; a gap past the wall's end, or
+    gaps that leave nothing, are a :class:`ConfigError` naming ``where``."""
+    for g0, g1 in gaps:
+        if g1 > length + 1e-9:
+            raise ConfigError(f"{where}: expected gaps within the wall's {length:.3f} m, got [{g0}, {g1}]")
     pieces = [(0.0, length)]
     for g0, g1 in gaps:
         out = []
@@ -101,7 +105,10 @@ def _pieces(length: float, gaps: tuple[tuple[float, float], ...]) -> list[tuple[
             if g1 < b:
                 out.append((g1, b))
         pieces = out
-    return [(a, b) for a, b in pieces if b - a > 1e-6]
+    pieces = [(a, b) for a, b in pieces if b - a > 1e-6]
+    if not pieces:
+        raise ConfigError(f"{where}: the gaps leave nothing of the {length:.3f} m wall")
+    return pieces
 
 
 def _build_layout(b: _Builder, lay: TJunction | Junction, field: str) -> None:
@@ -128,7 +135,7 @@ def _build_layout(b: _Builder, lay: TJunction | Junction, field: str) -> None:
         d = (e - a) / length
         # the box lies on the side of the face away from the road
         side = -1.0 if cross2(d, n) > 0 else 1.0
-        for s0, s1 in _pieces(length, ov.gaps):
+        for s0, s1 in _pieces(length, ov.gaps, f"{b.source}: field '{field}.walls.{wall.name}.gaps'"):
             b.add_box(oid, _ccw(_oriented_box(a + s0 * d, a + s1 * d, thick, side)), 0.0, height, True)
         if lay.sidewalk_width > 0 and lay.curb_height > 0:
             sid = b.add_object(f"{wall.name}_sidewalk", "sidewalk", "paving")
@@ -150,7 +157,7 @@ def _build_wall(b: _Builder, wall: WallSpec) -> None:
     a, e = np.array(wall.start, float), np.array(wall.end, float)
     length = float(np.linalg.norm(e - a))
     d = (e - a) / length
-    for s0, s1 in _pieces(length, wall.gaps):
+    for s0, s1 in _pieces(length, wall.gaps, f"{b.source}: wall {wall.name!r} field 'gaps'"):
         foot = _ccw(_oriented_box(a + s0 * d, a + s1 * d, wall.thickness, 0.0))
         b.add_box(oid, foot, wall.base, wall.base + wall.height, True)
 

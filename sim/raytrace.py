@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from .beams import GROW, Beams, Blockers, Mirrors, Targets, beam_members, trace_beams
-from .geometry import crosses_any, rowdot
+from .geometry import WORLD_EXTENT, crosses_any, rowdot
 from .occluder import EPS, Occluder
 from .paths import Kind, Returns, Scatterers, SpecularPaths, label_from_chain, take_rows
 from .scene import Reflectors, Scene
@@ -50,8 +50,10 @@ def _points3(value, name: str, single: bool) -> np.ndarray:
     if single and points.shape != (3,) or not single and (points.ndim != 2 or points.shape[1] != 3):
         raise ValueError(f"{name}: expected {'a point of shape (3,)' if single else 'points of shape (n, 3)'} in metres, "
                          f"got shape {points.shape}")
-    if not np.isfinite(points).all():
-        raise ValueError(f"{name}: expected finite coordinates (m), got {points[~np.isfinite(points).all(axis=-1)][:1]}")
+    bad = ~(np.abs(points) <= WORLD_EXTENT).all(axis=-1)  # NaN included
+    if bad.any():
+        raise ValueError(f"{name}: expected finite coordinates within {WORLD_EXTENT:g} m of the origin, got "
+                         f"{points[bad][:1] if points.ndim == 2 else points}")
     return points
 
 

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .geometry import WORLD_EXTENT
 from .layout import T_JUNCTION_WALLS, Junction, TJunction, WallOverride
 from .schema import FieldError, Schema, spec
 
@@ -93,8 +94,8 @@ class WallSpec(Schema):
     """An explicit straight wall: a box around the centre line ``start -> end`` (world, m)."""
 
     name: str
-    start: tuple[float, float]
-    end: tuple[float, float]
+    start: tuple[float, float] = spec(min=-WORLD_EXTENT, max=WORLD_EXTENT)
+    end: tuple[float, float] = spec(min=-WORLD_EXTENT, max=WORLD_EXTENT)
     thickness: float = spec(0.3, gt=0.0, max=5.0)
     height: float = spec(3.0, gt=0.0, max=50.0)
     base: float = spec(0.0, min=-10.0, max=50.0)
@@ -102,11 +103,26 @@ class WallSpec(Schema):
     gaps: tuple[tuple[float, float], ...] = spec((), min=0.0)
 
     def _check(self) -> None:
-        if math.dist(self.start, self.end) < 1e-3:
+        length = math.dist(self.start, self.end)
+        if length < 1e-3:
             raise FieldError("end", "expected a wall at least 1 mm long (start and end coincide)")
         for i, (a, b) in enumerate(self.gaps):
             if not a < b:
                 raise FieldError(f"gaps[{i}]", f"expected [from, to] with from < to, got [{a}, {b}]")
+            if b > length:
+                raise FieldError(f"gaps[{i}]", f"expected a gap within the wall's {length:.3f} m, got [{a}, {b}]")
+        if self.gaps and _covered(self.gaps, length):
+            raise FieldError("gaps", f"the gaps leave nothing of the {length:.3f} m wall")
+
+
+def _covered(gaps: tuple[tuple[float, float], ...], length: float) -> bool:
+    """Whether the gaps together cover all of ``[0, length]`` (to a millimetre)."""
+    reach = 0.0
+    for a, b in sorted(gaps):
+        if a > reach + 1e-3:
+            return False
+        reach = max(reach, b)
+    return reach >= length - 1e-3
 
 
 @dataclass(frozen=True)
@@ -121,11 +137,11 @@ class ObjectSpec(Schema):
 
     name: str
     shape: str = spec("box", choices=("box", "mesh"))
-    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    size: tuple[float, float, float] = spec((1.0, 1.0, 1.0), gt=0.0)
+    position: tuple[float, float, float] = spec((0.0, 0.0, 0.0), min=-WORLD_EXTENT, max=WORLD_EXTENT)
+    size: tuple[float, float, float] = spec((1.0, 1.0, 1.0), gt=0.0, max=1000.0)
     yaw_deg: float = spec(0.0, min=-360.0, max=360.0)
     path: str = ""
-    scale: float = spec(1.0, gt=0.0)
+    scale: float = spec(1.0, gt=0.0, max=1000.0)
     material: str = "concrete"
     kind: str = spec("object", choices=_REFLECTIVE_KINDS)
 

@@ -13,6 +13,7 @@ import typing
 from pathlib import Path
 from typing import Any
 
+from sim.geometry import WORLD_EXTENT
 from sim.schema import ConfigError
 
 from ..checkpoint import RunDir
@@ -71,8 +72,8 @@ def point(text: str) -> tuple[float, float]:
         x, y = (float(v) for v in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected X,Y in metres, got {text!r}") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise argparse.ArgumentTypeError(f"expected finite X,Y in metres, got {text!r}")
+    if not (abs(x) <= WORLD_EXTENT and abs(y) <= WORLD_EXTENT):
+        raise argparse.ArgumentTypeError(f"expected finite X,Y in metres within {WORLD_EXTENT:g} m of the origin, got {text!r}")
     return x, y
 
 

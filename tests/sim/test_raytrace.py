@@ -327,9 +327,9 @@ def test_reflection_height_follows_the_unfolded_path():
 @pytest.mark.parametrize(("origin", "targets", "order", "message"), [
     ([0.0, 0.0, H], np.zeros((3, 2)), 2, r"targets: expected points of shape \(n, 3\)"),
     ([0.0, 0.0], np.zeros((1, 3)), 2, r"origin: expected a point of shape \(3,\)"),
-    ([np.nan, 0.0, H], np.zeros((1, 3)), 2, "origin: expected finite coordinates"),
-    ([1e308 * 10, 0.0, H], np.zeros((1, 3)), 2, "origin: expected finite coordinates"),
-    ([0.0, 0.0, H], [[1.0, 2.0, np.inf]], 2, "targets: expected finite coordinates"),
+    ([np.nan, 0.0, H], np.zeros((1, 3)), 2, "origin: expected finite coordinates within"),
+    ([1e308 * 10, 0.0, H], np.zeros((1, 3)), 2, "origin: expected finite coordinates within"),
+    ([0.0, 0.0, H], [[1.0, 2.0, np.inf]], 2, "targets: expected finite coordinates within"),
     ([0.0, 0.0, H], np.zeros((1, 3)), -1, "max_reflections: expected an integer >= 0"),
     ([0.0, 0.0, H], np.zeros((1, 3)), 1.5, "max_reflections: expected an integer >= 0"),
 ])

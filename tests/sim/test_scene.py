@@ -796,3 +796,24 @@ def test_missing_file(tmp_path):
     with pytest.raises(ConfigError) as info:
         load_scene(path)
     assert str(path) in str(info.value) and "not found" in str(info.value)
+
+
+@pytest.mark.parametrize(("extra", "field", "why"), [
+    ('[[walls]]\nname = "far"\nstart = [-1e300, 0.0]\nend = [1e300, 0.0]\n', "walls[0].start[0]", "expected a value >= -10000"),
+    ('[[walls]]\nname = "w"\nstart = [0.0, 20.0]\nend = [4.0, 20.0]\ngaps = [[3.0, 5.0]]\n', "walls[0].gaps[0]",
+     "expected a gap within the wall's 4.000 m"),
+    ('[[walls]]\nname = "w"\nstart = [0.0, 20.0]\nend = [4.0, 20.0]\ngaps = [[0.0, 2.5], [2.0, 4.0]]\n', "walls[0].gaps",
+     "the gaps leave nothing of the 4.000 m wall"),
+    ('[[objects]]\nname = "huge"\nsize = [1e6, 1.0, 1.0]\n', "objects[0].size[0]", "expected a value <= 1000"),
+    ('[[objects]]\nname = "far"\nposition = [0.0, 2e4, 0.0]\n', "objects[0].position[1]", "expected a value <= 10000"),
+])
+def test_geometry_out_of_what_the_simulator_represents_is_one_error(tmp_path, extra, field, why):
+    msg, path = load_error(tmp_path, VALID + extra)
+    assert path in msg and f"'{field}'" in msg and why in msg
+
+
+def test_a_layout_gap_past_its_wall_or_over_all_of_it_is_one_error(tmp_path):
+    msg, path = load_error(tmp_path, OVR_BASE + "[layout.walls.frontal]\ngaps = [[30.0, 40.0]]\n")
+    assert path in msg and "'layout.walls.frontal.gaps'" in msg and "expected gaps within the wall's 36.000 m" in msg
+    msg, _ = load_error(tmp_path, OVR_BASE + "[layout.walls.frontal]\ngaps = [[0.0, 36.0]]\n")
+    assert "the gaps leave nothing of the 36.000 m wall" in msg

@@ -114,6 +114,7 @@ CASES = [
     (["paths", f"{SCENES}/b1.toml", "--from", "-8,-1", "--to", "3,8", "--max-reflections", "-1"], 2, "--max-reflections"),
     (["paths", f"{SCENES}/b1.toml", "--from", "nan,0", "--to", "3,8"], 2, "expected finite X,Y"),
     (["paths", f"{SCENES}/b1.toml", "--from", "inf,0", "--to", "3,8"], 2, "expected finite X,Y"),
+    (["paths", f"{SCENES}/b1.toml", "--from", "1e308,1e308", "--to", "3,8"], 2, "within 10000 m of the origin"),
     (["paths", f"{SCENES}/b1.toml", "--from", "1", "--to", "3,8"], 2, "expected X,Y in metres"),
     (["paths", f"{SCENES}/b1.toml", "--from", "-8,-1", "--to", "3,8", "--height", "-5"], 2, "--height: expected a finite number in (0.0"),
     (["paths", f"{SCENES}/b1.toml", "--from", "-8,-1", "--to", "3,8", "--height", "0"], 2, "--height"),
