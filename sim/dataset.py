@@ -89,6 +89,21 @@ class DatasetError(ValueError):
 
 # what numpy and zipfile raise for damaged archives (zlib.error for damaged deflate streams)
 _READ_ERRORS = (zipfile.BadZipFile, zlib.error, ValueError, OSError, EOFError)
+#: The most one member of a scenario file may inflate to (a 300-frame 1080p camera stays below),
+#: and the largest manifest read: what is larger is refused before it is unpacked or read.
+MAX_MEMBER_BYTES = 4 << 30
+MAX_MANIFEST_BYTES = 256 << 20
+
+
+def _regular_file(path: Path, what: str, limit: int) -> None:
+    """Refuse anything but a regular file of at most ``limit`` bytes (a FIFO would block the
+    reader, a link to a device could be read without end)."""
+    if not path.exists():
+        raise DatasetError(f"{path}: file not found")
+    if not path.is_file():
+        raise DatasetError(f"{path}: not a regular file; expected {what}")
+    if path.stat().st_size > limit:
+        raise DatasetError(f"{path}: {path.stat().st_size} bytes, more than the {limit} a {what} may have")
 
 
 def file_sha256(path: str | Path) -> str:
@@ -187,8 +202,18 @@ def read_scenario(path: str | Path, check: bool = True) -> ScenarioFile:
             per-point arrays are only checked for presence, dtype kind and length).
     """
     path = Path(path)
-    if not path.exists():
-        raise DatasetError(f"{path}: file not found")
+    _regular_file(path, "scenario file (.npz)", 1 << 62)
+    if not zipfile.is_zipfile(path):
+        raise DatasetError(f"{path}: not a scenario file: no .npz (zip) archive (truncated, corrupt, or another kind of "
+                           "file; nlos generate writes them)")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            big = [m for m in archive.infolist() if m.file_size > MAX_MEMBER_BYTES]
+    except _READ_ERRORS as exc:
+        raise DatasetError(f"{path}: not a readable scenario file (truncated or corrupt): {exc}") from None
+    if big:
+        raise DatasetError(f"{path}: member {big[0].filename} would inflate to {big[0].file_size} bytes, more than "
+                           f"{MAX_MEMBER_BYTES}; refused before unpacking")
     try:
         npz = np.load(path, allow_pickle=False)
     except _READ_ERRORS as exc:
@@ -279,6 +304,7 @@ def read_manifest(out_dir: str | Path, require_complete: bool = True) -> dict:
     path = Path(out_dir) / MANIFEST
     if not path.exists():
         raise DatasetError(f"{path}: file not found (is {out_dir} a dataset directory?)")
+    _regular_file(path, "manifest (JSON)", MAX_MANIFEST_BYTES)
     try:
         body = json.loads(path.read_bytes().decode("utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:

@@ -3,8 +3,9 @@
 Every argument is checked when parsed (ranges, finiteness, file kinds); a flag that sets a
 configuration field takes its type, range, choices and help from the field's schema
 (:mod:`nlos.cli.args`). Known errors (bad configuration, data or runs, files that cannot be read
-or written) print one line and exit with status 2; Ctrl-C exits with 130 after saying how to
-resume; a closed pipe (``| head``) exits quietly. Anything else is a bug and keeps its traceback.
+or written) print one line and exit with status 2; Ctrl-C (or SIGTERM, as a job scheduler or
+``kill`` sends) exits with 130 after saying how to resume, the lock and only complete files left
+behind; a closed pipe (``| head``) exits quietly. Anything else is a bug and keeps its traceback.
 
 One module per command group: :mod:`~nlos.cli.scenes` (scene, paths, view), :mod:`~nlos.cli.data`
 (generate, stats), :mod:`~nlos.cli.model` (train, evaluate, ablate) and
@@ -14,7 +15,9 @@ One module per command group: :mod:`~nlos.cli.scenes` (scene, paths, view), :mod
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 from typing import Iterable
 
 from sim.dataset import DatasetError
@@ -76,6 +79,11 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())
 
 
+def _terminated(signum, frame) -> None:
+    # SIGTERM ends a command as Ctrl-C does: its cleanup (the dataset lock, the workers) runs
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     from sim.generate import GenerationInterrupted
 
@@ -86,6 +94,8 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # a usage error (its line is printed), --help or --version
         return int(exc.code or 0)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminated)
     if getattr(args, "threads", None) is not None:
         import torch
 

@@ -89,9 +89,10 @@ def _stats_arguments(p: argparse.ArgumentParser) -> None:
 
 def stats(args: argparse.Namespace) -> int:
     from ..realism import dataset_report, report_text
+    from ..tables import jsonable
 
     report = dataset_report(open_data(args))
-    print(json.dumps(report) if args.json else report_text(report, args.data))
+    print(json.dumps(jsonable(report)) if args.json else report_text(report, args.data))
     return 0
 
 

@@ -86,6 +86,7 @@ def _evaluate_arguments(p: argparse.ArgumentParser) -> None:
 def evaluate(args: argparse.Namespace) -> int:
     from ..data import FrameDataset
     from ..metrics import report_text
+    from ..tables import jsonable
     from ..train import HELD_OUT, evaluate_model, load_run
 
     model, cfg, _ = load_run(args.run)
@@ -97,7 +98,7 @@ def evaluate(args: argparse.Namespace) -> int:
                                "sequence, the training ones included")
     report = evaluate_model(model, FrameDataset(sequences, cfg.data, use_camera=cfg.uses_camera), cfg.batch_size)
     if args.json:
-        print(json.dumps(report))
+        print(json.dumps(jsonable(report)))
     else:
         print(f"{args.run} on {args.data} ({'all' if args.all else 'held-out'} scenarios):")
         print(report_text(report))
@@ -118,6 +119,7 @@ def _ablate_arguments(p: argparse.ArgumentParser) -> None:
 def ablate(args: argparse.Namespace) -> int:
     from ..checkpoint import claim_run
     from ..ablations import ablation_configs, ablation_text
+    from ..tables import jsonable
     from ..train import load_train_config, train as run_training
 
     variants = ablation_configs(load_train_config(args.config, quick=args.quick), args.which)
@@ -129,7 +131,7 @@ def ablate(args: argparse.Namespace) -> int:
         print(f"== {name}")
         rows[name] = run_training(sequences, Path(args.out) / name, cfg, force=args.force, progress=_progress(f"{name} "))["held_out"]
     out = Path(args.out) / "ablations.json"
-    out.write_text(json.dumps(rows, indent=1) + "\n")
+    out.write_text(json.dumps(jsonable(rows), indent=1) + "\n")
     print(ablation_text(rows))
     print(f"wrote {out}")
     return 0

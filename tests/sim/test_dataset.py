@@ -534,3 +534,34 @@ def test_manifest_scenarios_not_a_list(tmp_path):
     (tmp_path / "manifest.json").write_text(json.dumps({"schema": "nlos-radar-dataset", "version": 1, "scenarios": {}}))
     with raises_naming(tmp_path / "manifest.json", "scenarios"):
         read_manifest(tmp_path)
+
+
+def test_a_file_of_another_kind_is_named_as_such_without_numpys_pickle_advice(tmp_path):
+    path = tmp_path / "notes.npz"
+    path.write_text("hello, this is text")
+    with raises_naming(path, "not a scenario file", "another kind of file") as info:
+        read_scenario(path)
+    assert "pickle" not in str(info.value)
+
+
+def test_a_fifo_is_refused_before_anything_blocks_on_it(tmp_path):
+    import os
+
+    fifo = tmp_path / "scenario_00000.npz"
+    os.mkfifo(fifo)
+    with raises_naming(fifo, "not a regular file"):
+        read_scenario(fifo)
+    os.mkfifo(tmp_path / "manifest.json")
+    with raises_naming(tmp_path / "manifest.json", "not a regular file"):
+        read_manifest(tmp_path)
+
+
+def test_a_member_that_would_inflate_past_the_limit_is_refused_before_unpacking(tmp_path, simulated, monkeypatch):
+    import sim.dataset
+
+    meta, arrays = simulated
+    path = tmp_path / "s.npz"
+    write_scenario(path, meta, arrays)
+    monkeypatch.setattr(sim.dataset, "MAX_MEMBER_BYTES", 1000)
+    with raises_naming(path, "would inflate to", "refused before unpacking"):
+        read_scenario(path)

@@ -315,3 +315,17 @@ def test_a_closed_pipe_exits_quietly(world):
     err = proc.stderr.read()
     assert proc.wait(timeout=60) == 141
     assert err == ""
+
+
+@pytest.mark.slow
+def test_sigterm_ends_a_generation_as_ctrl_c_does_and_releases_the_lock(world, tmp_path):
+    from sim.ownership import LOCK
+
+    out = tmp_path / "terminated"
+    proc = _cli("generate", "--out", str(out), "--scenarios", "8", "--workers", "2", "--config", str(world / "tiny_gen.toml"))
+    _wait_for(lambda: any(out.glob("scenario_*.npz")), 300)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "run the same command again to resume" in err
+    assert not (out / LOCK).exists()

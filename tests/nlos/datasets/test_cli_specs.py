@@ -39,7 +39,8 @@ def specs(tmp_path):
 def test_stats_reads_every_kind(specs, kind, capsys):
     sequences = open_dataset(specs[kind])
     assert main(["stats", specs[kind], "--json"]) == 0
-    report = json.loads(capsys.readouterr().out)
+    # strict JSON: an undefined figure (no surface truth on real data) is null, never a bare NaN
+    report = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"not JSON: {c}"))
     n_points = sum(len(s.points) for s in sequences)
     unknown = sum(int((s.labels < 0).sum()) for s in sequences)
     assert report["frames"] == sum(s.n_frames for s in sequences)
