@@ -13,6 +13,7 @@ import hashlib
 import io
 import json
 import os
+import re
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -20,6 +21,8 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 import numpy as np
+
+from .labels import N_CLASSES
 
 __all__ = [
     "SCHEMA",
@@ -89,6 +92,9 @@ class DatasetError(ValueError):
 
 # what numpy and zipfile raise for damaged archives (zlib.error for damaged deflate streams)
 _READ_ERRORS = (zipfile.BadZipFile, zlib.error, ValueError, OSError, EOFError)
+#: The name of scenario ``i``'s file in its dataset directory (no directories: a manifest
+#: cannot point outside its dataset).
+SCENARIO_FILE = re.compile(r"scenario_(\d{5,})\.npz")
 #: The most one member of a scenario file may inflate to (a 300-frame 1080p camera stays below),
 #: and the largest manifest read: what is larger is refused before it is unpacked or read.
 MAX_MEMBER_BYTES = 4 << 30
@@ -288,6 +294,37 @@ def _validate(f: ScenarioFile) -> None:
     for name in POINT_ARRAYS:
         if len(f[name]) != n_points:
             raise DatasetError(f"{where}: field '{name}': expected {n_points} rows (one per point), got {len(f[name])}")
+    labels = f["radar_label"]
+    if n_points and not (labels.min() >= 0 and labels.max() < N_CLASSES):
+        raise DatasetError(f"{where}: field 'radar_label': expected class ids 0-{N_CLASSES - 1}, got "
+                           f"{int(labels.min())}..{int(labels.max())}")
+    if not np.isfinite(f["radar_points"]).all():
+        raise DatasetError(f"{where}: field 'radar_points': expected finite values, got NaN or infinity")
+
+
+#: What every manifest entry holds.
+_ENTRY_FIELDS = (("file", str), ("index", int), ("split", str), ("frames", int), ("points", int))
+
+
+def _check_entries(path: Path, entries: list) -> None:
+    """Each entry an object naming its own scenario file in the dataset, with its index, split
+    and counts; no index twice."""
+    seen: set[int] = set()
+    for i, e in enumerate(entries):
+        where = f"{path}: field 'scenarios[{i}]"
+        if not isinstance(e, dict):
+            raise DatasetError(f"{where}': expected an object, got {type(e).__name__}")
+        for key, kind in _ENTRY_FIELDS:
+            value = e.get(key)
+            if not isinstance(value, kind) or isinstance(value, bool) or (kind is int and value < 0):
+                raise DatasetError(f"{where}.{key}': expected {'an integer >= 0' if kind is int else 'a string'}, got {value!r}")
+        match = SCENARIO_FILE.fullmatch(e["file"])
+        if match is None or int(match.group(1)) != e["index"]:
+            raise DatasetError(f"{where}.file': expected scenario_{e['index']:05d}.npz (the entry's own file in the "
+                               f"dataset directory), got {e['file']!r}")
+        if e["index"] in seen:
+            raise DatasetError(f"{where}.index': scenario {e['index']} is listed twice")
+        seen.add(e["index"])
 
 
 def write_manifest(out_dir: str | Path, header: Mapping[str, Any], entries: Iterable[Mapping[str, Any]]) -> Path:
@@ -318,6 +355,7 @@ def read_manifest(out_dir: str | Path, require_complete: bool = True) -> dict:
                            f"got {body.get('version')!r}")
     if not isinstance(body.get("scenarios"), list):
         raise DatasetError(f"{path}: field 'scenarios': expected a list")
+    _check_entries(path, body["scenarios"])
     if require_complete and body.get("complete") is False:
         raise DatasetError(f"{path}: the generation is incomplete ({len(body['scenarios'])} of {body.get('total', '?')} "
                            "scenarios); run the same nlos generate again to finish it")

@@ -19,13 +19,12 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
-from .dataset import MANIFEST, DatasetError, read_manifest, read_scenario, write_manifest
+from .dataset import MANIFEST, SCENARIO_FILE, DatasetError, read_manifest, read_scenario, write_manifest
 from .plan import GrowingPlan, PlannedScenario
 
 __all__ = ["LOCK", "scenario_name", "entry", "identity", "is_complete", "dataset_lock", "claim", "clear",
            "remove_temporary", "Manifest"]
 
-_SCENARIO_FILE = re.compile(r"scenario_(\d{5,})\.npz")
 # temporary files of atomic writes (sim.dataset) whose writer died before renaming them
 _TEMPORARY_FILE = re.compile(r"\.(scenario_\d{5,}\.npz|manifest\.json)\.tmp-\d+")
 #: The lock file a generation holds in its dataset directory.
@@ -127,7 +126,7 @@ def dataset_lock(out: Path) -> Iterator[None]:
 
 def _ours(name: str, planned: Callable[[int], bool]) -> bool:
     """Whether a file name is one a generation of these planned indices writes."""
-    m = _SCENARIO_FILE.fullmatch(name)
+    m = SCENARIO_FILE.fullmatch(name)
     return name == MANIFEST or (m is not None and planned(int(m.group(1)))) or _TEMPORARY_FILE.fullmatch(name) is not None
 
 
@@ -158,7 +157,7 @@ def clear(out: Path) -> None:
     """Remove what a generation writes (scenario files, the manifest, temporary files); other
     files are left alone."""
     for p in out.iterdir():
-        if _SCENARIO_FILE.fullmatch(p.name) or p.name == MANIFEST or _TEMPORARY_FILE.fullmatch(p.name):
+        if SCENARIO_FILE.fullmatch(p.name) or p.name == MANIFEST or _TEMPORARY_FILE.fullmatch(p.name):
             p.unlink()
 
 

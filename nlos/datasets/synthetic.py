@@ -50,6 +50,17 @@ def _window(meta: dict, f) -> dict:
             "nlos_frames": hidden_seen.sum(axis=0), "speed_kmh": float(round(speed, 1)), "conflict": conflict}
 
 
+def _same_dataset(file: Path, meta: dict, manifest: dict, entry: dict) -> None:
+    """Refuse a scenario file that is not the one its manifest lists: another seed or
+    configuration (a file of another dataset swapped in), another index, split or size."""
+    expected = {**{k: manifest[k] for k in ("seed", "config_hash") if k in manifest},
+                **{k: entry[k] for k in ("index", "split", "frames", "points")}}
+    for key, value in expected.items():
+        if meta.get(key) != value:
+            raise DatasetError(f"{file}: field '{key}' is {meta.get(key)!r} in the file and {value!r} in the manifest: "
+                               "not the scenario this dataset lists (a file of another dataset?)")
+
+
 def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None,
                    files: set[str] | None = None) -> list[Recording]:
     """Every scenario of a dataset directory (in manifest order), optionally only some splits or
@@ -66,6 +77,7 @@ def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None,
             continue
         with read_scenario(path / entry["file"]) as f:
             meta = f.meta
+            _same_dataset(path / entry["file"], meta, manifest, entry)
             mount = meta["radar"]["mount"]
             pts = f["radar_points"]
             camera = meta.get("camera")

@@ -483,13 +483,17 @@ def test_unknown_field_access_names_the_field(tmp_path):
 # --- manifest ------------------------------------------------------------------------------------
 
 
+def _entry(index: int, **change) -> dict:
+    return {"index": index, "file": f"scenario_{index:05d}.npz", "split": "train", "frames": 4, "points": 10, **change}
+
+
 def test_manifest_round_trip_sorts_by_index(tmp_path):
-    entries = [{"index": 2, "file": "b"}, {"index": 0, "file": "a"}]
+    entries = [_entry(2), _entry(0)]
     path = write_manifest(tmp_path, {"seed": 3}, entries)
     assert path == tmp_path / "manifest.json"
     body = read_manifest(tmp_path)
     assert body["seed"] == 3 and body["schema"] == "nlos-radar-dataset" and body["version"] == VERSION
-    assert [e["file"] for e in body["scenarios"]] == ["a", "b"]
+    assert [e["file"] for e in body["scenarios"]] == ["scenario_00000.npz", "scenario_00002.npz"]
     assert sorted(os.listdir(tmp_path)) == ["manifest.json"]
 
 
@@ -564,4 +568,36 @@ def test_a_member_that_would_inflate_past_the_limit_is_refused_before_unpacking(
     write_scenario(path, meta, arrays)
     monkeypatch.setattr(sim.dataset, "MAX_MEMBER_BYTES", 1000)
     with raises_naming(path, "would inflate to", "refused before unpacking"):
+        read_scenario(path)
+
+
+@pytest.mark.parametrize(("entries", "words"), [
+    ([_entry(0, file="../elsewhere/scenario_00000.npz")], ("scenarios[0].file'", "the entry's own file")),
+    ([_entry(0, file="/tmp/scenario_00000.npz")], ("scenarios[0].file'",)),
+    ([_entry(0, file="scenario_00001.npz")], ("scenarios[0].file'", "expected scenario_00000.npz")),
+    ([_entry(0), _entry(0)], ("scenarios[1].index'", "listed twice")),
+    ([{k: v for k, v in _entry(0).items() if k != "file"}], ("scenarios[0].file'", "expected a string")),
+    ([_entry(0, frames=-1)], ("scenarios[0].frames'", "expected an integer >= 0")),
+    (["scenario_00000.npz"], ("scenarios[0]'", "expected an object")),
+])
+def test_a_manifest_entry_outside_its_dataset_or_malformed_is_refused(tmp_path, entries, words):
+    write_manifest(tmp_path, {"seed": 3}, [])
+    body = json.loads((tmp_path / "manifest.json").read_text())
+    body["scenarios"] = entries
+    (tmp_path / "manifest.json").write_text(json.dumps(body))
+    with raises_naming(tmp_path / "manifest.json", *words):
+        read_manifest(tmp_path)
+
+
+@pytest.mark.parametrize(("name", "value", "words"), [
+    ("radar_label", 99, ("field 'radar_label'", "expected class ids 0-5")),
+    ("radar_points", np.nan, ("field 'radar_points'", "expected finite values")),
+])
+def test_an_impossible_label_or_point_is_refused_on_read(tmp_path, simulated, name, value, words):
+    meta, arrays = simulated
+    arrays = {**arrays, name: arrays[name].copy()}
+    arrays[name][0] = value
+    path = tmp_path / "s.npz"
+    write_scenario(path, meta, arrays)
+    with raises_naming(path, *words):
         read_scenario(path)

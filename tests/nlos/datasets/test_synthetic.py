@@ -70,3 +70,22 @@ def test_files_reads_only_the_named_scenarios_in_manifest_order(tiny_dataset):
     assert read_synthetic(tiny_dataset, files=set()) == []
     with pytest.raises(DatasetError, match="scenario_99999.npz"):
         read_synthetic(tiny_dataset, files={"scenario_99999.npz"})
+
+
+def test_a_scenario_file_of_another_dataset_swapped_in_is_refused(tmp_path, b1):
+    """Two datasets of one plan and configuration but other seeds: a file moved from one into the
+    other is the right name and shape, but not the scenario its manifest lists."""
+    import shutil
+
+    from sim.generate import GenerationConfig, generate
+    from sim.plan import split_plan
+    from sim.sampler import SamplerConfig
+
+    cfg = dataclasses.replace(GenerationConfig(), sampler=SamplerConfig(duration=0.3), camera_enabled=False)
+    mine, theirs = tmp_path / "mine", tmp_path / "theirs"
+    generate(mine, {"B1": b1.spec}, split_plan(1), cfg, seed=5)
+    generate(theirs, {"B1": b1.spec}, split_plan(1), cfg, seed=6)
+    assert len(open_dataset(mine)) == 1
+    shutil.copy(theirs / "scenario_00000.npz", mine / "scenario_00000.npz")
+    with pytest.raises(DatasetError, match=r"scenario_00000.npz: field 'seed' is 6 in the file and 5 in the manifest"):
+        open_dataset(mine)
