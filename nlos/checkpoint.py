@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["RunError", "RunDir", "claim_run", "save_checkpoint", "load_checkpoint"]
+__all__ = ["RunError", "RunDir", "claim_run", "save_checkpoint", "load_checkpoint", "check_finite"]
 
 
 @dataclass(frozen=True)
@@ -55,14 +55,26 @@ class RunError(ValueError):
 
 
 def claim_run(out: str | Path, force: bool = False) -> None:
-    """Refuse to train into ``out`` when it already holds a run, unless ``force`` (replace it)."""
+    """Refuse to train into ``out`` when it already holds a run, unless ``force`` (replace it),
+    and always when it holds a dataset (a run never goes in beside a manifest)."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise RunError(f"{out}: not a directory")
+    if (out / "manifest.json").exists():
+        raise RunError(f"{out}: holds a dataset (manifest.json); a run goes in a directory of its own (--out)")
     present = [f.name for f in RunDir(out).files if f.exists()]
     if present and not force:
         raise RunError(f"{out}: already holds a run ({', '.join(present)}); use --resume {out} to continue it, "
                        "--force to replace it, or write to another --out")
+
+
+def check_finite(state: dict[str, Any], path: Path) -> None:
+    """Refuse weights that are NaN or infinite anywhere (a diverged run), naming the first."""
+    import torch
+
+    for name, tensor in state.items():
+        if isinstance(tensor, torch.Tensor) and tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            raise RunError(f"{path}: weight {name!r} is not finite (NaN or infinity): the run diverged; train it again")
 
 
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
@@ -82,6 +94,7 @@ def load_checkpoint(path: str | Path, required: tuple[str, ...] = ("model", "con
     """A checkpoint written by :func:`save_checkpoint` (tensors, numbers, strings, containers only),
     with the ``required`` keys; anything else raises :class:`RunError` naming the file."""
     import pickle
+    import struct
     import warnings
     import zipfile
 
@@ -95,7 +108,9 @@ def load_checkpoint(path: str | Path, required: tuple[str, ...] = ("model", "con
             # the safe unpickler's notes on foreign pickles: the error below says what is wrong
             warnings.simplefilter("ignore")
             ckpt = torch.load(path, weights_only=True)
-    except (pickle.UnpicklingError, EOFError, RuntimeError, zipfile.BadZipFile, ValueError, OSError) as exc:
+    except (pickle.UnpicklingError, EOFError, RuntimeError, zipfile.BadZipFile, ValueError, OSError,
+            # what a legacy (non-zip) pickle of random bytes trips over inside the unpickler
+            IndexError, KeyError, TypeError, AttributeError, UnicodeDecodeError, struct.error) as exc:
         # torch's message suggests loading with weights_only=False, which is never safe for a file of unknown origin
         kind = "is damaged or holds objects other than tensors and plain values" if isinstance(exc, pickle.UnpicklingError) \
             else "is empty, truncated or not a torch checkpoint"

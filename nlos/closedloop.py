@@ -68,7 +68,7 @@ from .localizers import FrameInputs, Proposed, locate
 from .models import CAMERA_STRIDE
 from .tracer import SOURCE_DIRECT, Estimates, TracerConfig
 from .tracking import Footprint, Tracker, TrackerConfig, time_to_collision
-from .train import TrainConfig, load_run
+from .train import TrainConfig, load_fusion_run
 
 __all__ = ["POLICIES", "ClosedLoopConfig", "Odometer", "OnlineLocalizer", "EpisodeResult", "TrackingScores", "run_episode",
            "run_closed_loop"]
@@ -431,7 +431,7 @@ def run_closed_loop(run: str | Path | None, out: str | Path | None, cfg: ClosedL
     needs_model = any(p in ("los_only", "nlos_aware") for p in cfg.policies)
     if needs_model and run is None:
         raise ConfigError("the los_only and nlos_aware policies need a trained run (--run)")
-    model, train_cfg, _ = load_run(run) if needs_model else (None, None, None)
+    model, train_cfg, _ = load_fusion_run(run, "the closed loop") if needs_model else (None, None, None)
     camera = bool(needs_model and train_cfg.uses_camera)
     results: dict = {p: {} for p in cfg.policies}
     wall: dict = {p: [0.0, 0] for p in cfg.policies}

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 
 from sim.schema import FieldError, Schema, spec
 
-from .checkpoint import RunDir, RunError, load_checkpoint
+from .checkpoint import RunDir, RunError, check_finite, load_checkpoint
 
 if TYPE_CHECKING:  # torch is loaded on first use: the command line reads PARTS without it
     import torch
@@ -106,6 +106,7 @@ def read_source(source: str | Path, sha256: str = "") -> Source:
     state, config = ckpt["model"], ckpt["config"]
     if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
         raise RunError(f"{path}: field 'model' is not a state dict of tensors")
+    check_finite(state, path)
     architecture = config.get("architecture", "fusion") if isinstance(config, dict) else "fusion"
     return Source(path, digest, str(architecture), state)
 

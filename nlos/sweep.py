@@ -39,7 +39,7 @@ from .tables import Interval, jsonable, write_table
 from .datasets.base import Recording
 from .datasets.synthetic import read_synthetic
 from .metrics import macro_f1_interval, point_metrics
-from .train import load_run
+from .train import load_fusion_run
 
 __all__ = ["PARAMETERS", "SweepConfig", "run_sweep", "variant"]
 
@@ -197,7 +197,7 @@ def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: S
     git_commit()  # the code this sweep starts on is what its record names
     names = [family] if isinstance(family, (str, Path)) else list(family)
     bases = [load_family(f) if str(f).endswith(".toml") else builtin_family(f) for f in names]
-    model, tcfg, _ = load_run(run)
+    model, tcfg, _ = load_fusion_run(run, "the sweep")
     variants = []  # every value checked before any work
     for v in values:
         changed = [variant(param, v, base, cfg.generation) for base in bases]

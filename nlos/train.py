@@ -30,7 +30,7 @@ from sim.progress import Progress, silent
 from sim.schema import ConfigError, Schema, from_dict, load_over, spec, to_dict
 
 from .bev import BevConfig
-from .checkpoint import RunDir, RunError, claim_run, load_checkpoint, save_checkpoint
+from .checkpoint import RunDir, RunError, check_finite, claim_run, load_checkpoint, save_checkpoint
 from .data import Batch, DataConfig, FrameDataset, collate
 from .datasets import Recording, open_dataset
 from .finetune import InitConfig, freeze, initialise, param_groups, read_source, train_mode
@@ -39,7 +39,7 @@ from .models import (ARCHITECTURES, ModelConfig, Outputs, PointNet2Config, Point
                      macs_per_frame)
 
 __all__ = ["TrainConfig", "QUICK", "load_train_config", "train", "load_run", "predict", "evaluate_model",
-           "TRAIN_SPLITS", "HELD_OUT", "summary_text", "saved_config"]
+           "TRAIN_SPLITS", "HELD_OUT", "summary_text", "saved_config", "load_fusion_run"]
 
 #: Splits of the paper's protocol: the model trains on ``train`` and is scored on the rest
 #: (``test`` is the Radar Ghost Dataset's name for its evaluation split).
@@ -463,9 +463,21 @@ def load_run(run: str | Path) -> tuple[torch.nn.Module, TrainConfig, dict]:
     path = RunDir(run).best
     ckpt = load_checkpoint(path)
     cfg = saved_config(ckpt["config"], f"{path} (its config)")
+    if isinstance(ckpt["model"], dict):
+        check_finite(ckpt["model"], path)
     model = cfg.build()
     try:
         model.load_state_dict(ckpt["model"])
     except (RuntimeError, TypeError, AttributeError) as exc:
         raise RunError(f"{path}: its weights do not fit the model of its configuration: {str(exc).splitlines()[0]}") from None
     return model.eval(), cfg, {k: v for k, v in ckpt.items() if k != "model"}
+
+
+def load_fusion_run(run: str | Path, user: str) -> tuple[torch.nn.Module, TrainConfig, dict]:
+    """:func:`load_run` of a fusion-model run: what localizes with its surface map (the sweep, the
+    closed loop) refuses a baseline's run before any work (``user`` says who)."""
+    model, cfg, meta = load_run(run)
+    if cfg.architecture != "fusion":
+        raise RunError(f"{run}: a {cfg.architecture} run; {user} localizes with the fusion model's surface map: give a "
+                       "run of the fusion model (nlos train, or OUT/runs/proposed of nlos bench)")
+    return model, cfg, meta
