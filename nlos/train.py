@@ -337,6 +337,9 @@ def _splits(data: str | Path | list[Recording], state: dict | None, out: Path) -
     held_seqs = [s for s in sequences if s.split in HELD_OUT]
     if not train_seqs:
         raise DatasetError(f"{data}: no sequences in the training split {TRAIN_SPLITS}")
+    if not any((s.labels >= 0).any() for s in train_seqs):
+        raise DatasetError(f"{data}: no labelled point in the training split (every label is unknown): label the "
+                           "recordings first (nlos.autolabel), or score a trained run on them (nlos evaluate, nlos stats)")
     data_id = _data_identity(train_seqs + held_seqs)
     if state is not None and state["data"] != data_id:
         raise RunError(f"{out}: was trained on other data (scenario names, splits or sizes differ); resume it on its own --data")

@@ -106,8 +106,8 @@ class GhostConfig(Schema):
     time_unit: str = spec("auto", choices=("auto", *_TIME_UNITS))
     lidar_max_dt_s: float | None = spec(None, gt=0.0)
     mount_tolerance_m: float | None = spec(None, min=0.0)
-    doppler_sign: float = 1.0
-    radar_height_m: float = 0.0
+    doppler_sign: float = spec(1.0, choices=(1.0, -1.0))
+    radar_height_m: float = spec(0.0, min=0.0, max=10.0)
     scenario_split: tuple[float, float] | None = spec(None, min=0.0)
     scenario_groups: tuple[tuple[str, ...], ...] = ()
     split_seed: int = 0

@@ -58,7 +58,7 @@ INTENSITY_UNITS = {"snr_db": "SNR (dB): snr / 10, mmWave SDK 3 and later",
 _DRIVER_TOPIC = re.compile(r"(?:^|/)(radar_scan(?:_pcl)?)(?:_\d+)?$")
 
 # what rosbags and its storage back ends raise for damaged bags
-_BAG_ERRORS = (AnyReaderError, Reader1Error, Reader2Error, SerdeError, sqlite3.Error, OSError, struct.error)
+_BAG_ERRORS = (AnyReaderError, Reader1Error, Reader2Error, SerdeError, sqlite3.Error, OSError, struct.error, UnicodeDecodeError)
 
 
 class HeaderStampError(DatasetError):
@@ -143,7 +143,7 @@ class RosbagConfig(Schema):
     odometry_topic: str | None = None
     radar_xy: tuple[float, float] = spec((0.0, 0.0), length=2)
     radar_yaw_deg: float = 0.0
-    radar_height: float = 0.0
+    radar_height: float = spec(0.0, min=0.0, max=10.0)
     sync_tolerance_s: float = spec(0.05, min=0.0)
     stamp: str = spec("auto", choices=("auto", "header", "bag"))
     moving_speed: float = spec(0.5, min=0.0)

@@ -53,3 +53,16 @@ def test_a_run_is_never_written_into_a_dataset(tmp_path):
     (tmp_path / "manifest.json").write_text("{}")
     with pytest.raises(RunError, match="holds a dataset"):
         claim_run(tmp_path, force=True)
+
+
+def test_recordings_without_a_single_label_are_refused_before_a_run_is_written(tmp_path, tiny_dataset):
+    import dataclasses
+
+    from nlos.datasets import open_dataset
+    from nlos.train import train
+    from sim.dataset import DatasetError
+
+    unlabelled = [dataclasses.replace(s, labels=np.full_like(s.labels, -1)) for s in open_dataset(tiny_dataset)]
+    with pytest.raises(DatasetError, match="no labelled point in the training split"):
+        train(unlabelled, tmp_path / "run", QUICK, log=lambda msg: None)
+    assert not (tmp_path / "run").exists() or not any((tmp_path / "run").iterdir())

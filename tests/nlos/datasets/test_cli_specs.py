@@ -100,3 +100,4 @@ def test_reader_configuration_from_a_file_reaches_the_reader(specs, tmp_path, ca
     assert main(["stats", specs["rosbag"], "--source-config", str(typo)]) == 2
     err = capsys.readouterr().err
     assert "typo.toml" in err and "radar_topik" in err
+

@@ -401,3 +401,9 @@ def test_split_by_scenario_keeps_each_scenario_in_one_split(tmp_path):
     _write(tmp_path / "unnamed.h5", _basic(), _lidar([], []))
     with pytest.raises(DatasetError, match="unnamed.h5.*scenario"):
         read_ghost(tmp_path, config)
+
+
+@pytest.mark.parametrize(("field", "value"), [("doppler_sign", 0.0), ("radar_height_m", -1e9)])
+def test_a_physically_meaningless_setting_is_refused(field, value):
+    with pytest.raises(ValueError, match=f"field '{field}'"):
+        GhostConfig(**{field: value})

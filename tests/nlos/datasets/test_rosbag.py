@@ -474,3 +474,16 @@ def test_two_radars_in_one_car_frame(tmp_path, kind):
 def test_config_rejects_bad_values(overrides, field):
     with pytest.raises(ValueError, match=field):
         RosbagConfig(**overrides)
+
+
+def test_random_bytes_named_bag_is_one_error(tmp_path):
+    path = tmp_path / "garbage.bag"
+    path.write_bytes(np.random.default_rng(0).integers(0, 256, 3000, dtype=np.uint8).tobytes())
+    with pytest.raises(DatasetError, match="not a readable ROS bag"):
+        read_rosbag(path, CONFIG)
+
+
+@pytest.mark.parametrize(("field", "value"), [("doppler_sign", 0.0), ("radar_height", -1e9)])
+def test_a_physically_meaningless_setting_is_refused(field, value):
+    with pytest.raises(ValueError, match=f"field '{field}'"):
+        RosbagConfig(**{field: value})
