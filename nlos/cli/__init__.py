@@ -62,8 +62,9 @@ def _glue_coordinates(argv: list[str]) -> list[str]:
     return out
 
 
-#: Errors of the input, not of the program: one line, status 2.
-_KNOWN = (ConfigError, DatasetError, RunError, FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError)
+#: Errors of the input or the machine, not of the program: one line, status 2 (OSError: a
+#: missing, read-only or full place to read or write, stdout included).
+_KNOWN = (ConfigError, DatasetError, RunError, OSError)
 
 
 def _known() -> tuple[type, ...]:
@@ -74,14 +75,22 @@ def _known() -> tuple[type, ...]:
 
 
 def _one_line(exc: BaseException) -> str:
-    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
-        return f"{exc.filename}: {exc.strerror}"
+    if isinstance(exc, OSError) and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}" if exc.filename is not None else f"cannot write the output: {exc.strerror}"
     return " ".join(str(exc).split())
 
 
 def _terminated(signum, frame) -> None:
     # SIGTERM ends a command as Ctrl-C does: its cleanup (the dataset lock, the workers) runs
     raise KeyboardInterrupt
+
+
+def _drop_stdout() -> None:
+    # what stdout still buffers would fail again at exit (a closed pipe, a full disk)
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError):  # no file descriptor behind sys.stdout (a test's capture)
+        pass
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -111,11 +120,13 @@ def main(argv: list[str] | None = None) -> int:
         print("interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
-        # the reader went away (`| head`): nothing more to say, and nothing left to flush at exit
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        # the reader went away (`| head`): nothing more to say
+        _drop_stdout()
         return 141
     except Exception as exc:
         if not isinstance(exc, _known()):
             raise
         print(f"error: {_one_line(exc)}", file=sys.stderr)
+        if isinstance(exc, OSError):
+            _drop_stdout()
         return 2

@@ -329,3 +329,19 @@ def test_sigterm_ends_a_generation_as_ctrl_c_does_and_releases_the_lock(world, t
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "run the same command again to resume" in err
     assert not (out / LOCK).exists()
+
+
+def test_a_full_stdout_is_one_line_and_status_2(world):
+    with open("/dev/full", "w") as full:
+        proc = subprocess.run([sys.executable, "-m", "nlos", "scene", str(SCENES / "b1.toml")], stdout=full,
+                              stderr=subprocess.PIPE, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip() == "error: cannot write the output: No space left on device"
+
+
+def test_an_unwritable_output_is_one_line_naming_it(world, tmp_path, capsys):
+    # a file where the picture's folder should be: no permissions needed to make writing fail (tests may run as root)
+    (tmp_path / "taken").write_text("")
+    assert main(["view", str(SCENES / "b1.toml"), "--out", str(tmp_path / "taken" / "frame.png")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(tmp_path / "taken") in err and "Traceback" not in err
