@@ -60,7 +60,12 @@ class Mirrors:
     @classmethod
     def of(cls, r: Reflectors) -> "Mirrors":
         offset = np.sum(r.p0 * r.normal, axis=1)
-        ahead = (r.p0 @ r.normal.T - offset[None] > 1e-9) | (r.p1 @ r.normal.T - offset[None] > 1e-9)
+        n = len(offset)
+        ahead = np.empty((n, n), dtype=bool)
+        step = max(1, PAIR_BUDGET // max(n, 1))
+        for k in range(0, n, step):  # a block of rows at a time: no (n, n) float temporaries
+            rows = slice(k, min(k + step, n))
+            ahead[rows] = (r.p0[rows] @ r.normal.T - offset[None] > 1e-9) | (r.p1[rows] @ r.normal.T - offset[None] > 1e-9)
         tangent = (r.p1 - r.p0) / np.maximum(r.length, 1e-12)[:, None]
         columns = [np.ascontiguousarray(a[:, k]) for a in (r.p0, r.normal, tangent) for k in (0, 1)]
         return cls(r.p0, r.normal, tangent, offset, r.length, ahead, *columns)
@@ -309,6 +314,11 @@ def _sorted(reflector, image, lo, hi) -> Beams:
     return Beams(reflector, image, lo[order], hi[order], np.cumsum(new) - 1)
 
 
+#: The most (beams x reflectors) candidate tests built at once: a block of beams at a time keeps a
+#: scene of thousands of walls within some tens of MB per step.
+PAIR_BUDGET = 4_000_000
+
+
 def _first_pairs(origin: np.ndarray, m: Mirrors):
     """(parent, reflector, window reflector, apex x, apex y, lo, hi) of the reflectors facing the
     origin: candidates for beams of order 1."""
@@ -319,12 +329,23 @@ def _first_pairs(origin: np.ndarray, m: Mirrors):
 
 def _next_pairs(beams: Beams, m: Mirrors):
     """Candidates for beams of the next order: the parts of reflectors inside each beam's cone
-    that face its image and lie partly in front of its reflector."""
-    last, img = beams.reflector[:, -1], beams.image[:, -1]
+    that face its image and lie partly in front of its reflector. Beams are taken a block at a
+    time, so that the (beams x reflectors) tests stay within :data:`PAIR_BUDGET` elements."""
+    step = max(1, PAIR_BUDGET // max(len(m), 1))
+    blocks = [_block_pairs(beams, m, k, min(k + step, len(beams))) for k in range(0, len(beams), step)]
+    if len(blocks) == 1:
+        return blocks[0]
+    return tuple(np.concatenate(parts) for parts in zip(*blocks))
+
+
+def _block_pairs(beams: Beams, m: Mirrors, start: int, stop: int):
+    """:func:`_next_pairs` of the beams ``start:stop`` (parents indexed into all beams)."""
+    last, img = beams.reflector[start:stop, -1], beams.image[start:stop, -1]
     ok = (img @ m.normal.T - m.offset[None] > 1e-9) & m.ahead.T[last] & (np.arange(len(m))[None] != last[:, None])
-    parent, j = np.nonzero(ok)
-    r = last[parent]
-    ax, ay = img[parent, 0], img[parent, 1]
+    local, j = np.nonzero(ok)
+    parent = local + start
+    r = last[local]
+    ax, ay = img[local, 0], img[local, 1]
     n0x, n0y, n1x, n1y = _cone(ax, ay, *m.at(r, beams.lo[parent]), *m.at(r, beams.hi[parent]))
     qx, qy, tx, ty = m.px[j] - ax, m.py[j] - ay, m.tx[j], m.ty[j]
     lo, hi = np.full(len(j), -GROW), m.length[j] + GROW

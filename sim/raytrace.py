@@ -26,8 +26,13 @@ from .geometry import WORLD_EXTENT, crosses_any, rowdot
 from .occluder import EPS, Occluder
 from .paths import Kind, Returns, Scatterers, SpecularPaths, label_from_chain, take_rows
 from .scene import Reflectors, Scene
+from .schema import ConfigError
 
-__all__ = ["Tracer", "is_nlos"]
+__all__ = ["Tracer", "is_nlos", "MAX_REFLECTORS"]
+
+#: The most reflector faces a scene may have: the path search keeps an (n, n) table of which face
+#: lies in front of which (at most 400 MB).
+MAX_REFLECTORS = 20_000
 
 def is_nlos(origin_xy: np.ndarray, targets_xy: np.ndarray, reflectors: Reflectors) -> np.ndarray:
     """The paper's rule: a target is NLOS when the ray from the radar to it crosses a reflector.
@@ -109,6 +114,10 @@ class Tracer:
     def __init__(self, scene: Scene):
         self.scene = scene
         self.reflectors = scene.reflectors
+        n = len(scene.reflectors)
+        if n > MAX_REFLECTORS:
+            raise ConfigError(f"{scene.source}: the scene has {n} reflector faces, more than the {MAX_REFLECTORS} the path "
+                              f"search can hold (it keeps which face lies in front of which: {n * n / 2**30:.1f} GiB)")
         self.static = Occluder(scene.vertices, scene.faces)
         self.mirrors = Mirrors.of(scene.reflectors)
         self.blockers = Blockers(scene.solids)

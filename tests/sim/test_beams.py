@@ -11,6 +11,7 @@ import os
 import sys
 
 import numpy as np
+import pytest
 from sim.beams import Targets, beam_members
 from sim.geometry import cross2, crosses_any
 from sim.raytrace import Tracer
@@ -191,3 +192,27 @@ def test_beams_grow_with_what_is_seen_not_with_n_to_the_k(b1):
     assert n > 150
     # each order keeps a few times the previous one's beams, far below the n^k facing sequences
     assert [len(b) for b in levels][-1] < 5 * n
+
+
+def test_the_path_search_in_blocks_finds_the_same_paths(b1, monkeypatch):
+    """A scene of thousands of walls is searched a block of beams at a time: the blocks change
+    nothing but the memory."""
+    import sim.beams
+    from sim.raytrace import Tracer
+
+    origin, targets = np.array([-8.0, -1.0, 0.6]), np.array([[3.0, 8.0, 0.6], [5.0, -6.0, 0.6], [12.0, 1.0, 0.6]])
+    whole = Tracer(b1).specular_paths(origin, targets, 3)
+    monkeypatch.setattr(sim.beams, "PAIR_BUDGET", 7 * len(b1.reflectors))  # 7 beams per block
+    blocked = Tracer(b1).specular_paths(origin, targets, 3)
+    assert len(whole) > 10
+    for name in ("target", "n_reflections", "reflector", "length", "points"):
+        np.testing.assert_array_equal(getattr(blocked, name), getattr(whole, name))
+
+
+def test_a_scene_too_large_for_the_path_search_is_one_error(b1, monkeypatch):
+    import sim.raytrace
+    from sim.schema import ConfigError
+
+    monkeypatch.setattr(sim.raytrace, "MAX_REFLECTORS", len(b1.reflectors) - 1)
+    with pytest.raises(ConfigError, match=f"the scene has {len(b1.reflectors)} reflector faces, more than"):
+        sim.raytrace.Tracer(b1)
