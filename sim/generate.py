@@ -12,6 +12,8 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,7 +44,7 @@ from .schema import ConfigError, Schema, load_over, spec, to_dict
 from .simulator import SimulationConfig, Simulator
 from .window import nlos_observed, observation_times, window_check
 
-__all__ = ["GenerationConfig", "load_generation_config", "with_radar", "with_conflict", "config_hash", "sample_planned", "simulate_scenario", "generate",
+__all__ = ["GenerationConfig", "load_generation_config", "with_radar", "with_conflict", "estimate_bytes", "config_hash", "sample_planned", "simulate_scenario", "generate",
            "check_dataset", "GenerationInterrupted", "Summary", "RayCluster", "ClusterError"]
 
 #: Depth is stored as millimetres in uint16 (0: no hit); farther hits saturate.
@@ -379,6 +381,39 @@ class Summary:
                 f"{self.frames_per_s:.1f} frames/s")
 
 
+#: Stored bytes per camera pixel and frame (RGB, semantic and 16-bit depth, compressed about 4.6x)
+#: and per radar point (every per-point array), with a typical point count per frame, fitted to
+#: the quick benchmark's files (85 KB per 320x160 frame).
+_BYTES_PER_PIXEL = 1.3
+_BYTES_PER_POINT = 60
+_POINTS_PER_FRAME = 300
+
+
+def estimate_bytes(config: GenerationConfig, scenarios: int) -> int:
+    """Roughly how many bytes ``scenarios`` scenario files of this configuration take (scenes
+    with many more radar points or conflict scenarios shorter than the duration differ)."""
+    frames = scenarios * math.floor(config.sampler.duration * config.simulation.radar.frame_rate_hz + 1e-9)
+    per_frame = _POINTS_PER_FRAME * _BYTES_PER_POINT
+    if config.camera_enabled:
+        per_frame += config.camera.width * config.camera.height * _BYTES_PER_PIXEL
+    if config.lidar_every:
+        lidar = config.lidar
+        rays = lidar.channels * (lidar.azimuth_max_deg - lidar.azimuth_min_deg) / lidar.azimuth_step_deg
+        per_frame += rays * 13 / config.lidar_every  # xyz float32 and a semantic byte, a scan every lidar_every frames
+    return int(frames * per_frame)
+
+
+def _check_space(out: Path, config: GenerationConfig, plan: Sequence[PlannedScenario], force: bool) -> None:
+    """Refuse (unless ``force``) a generation whose files would not fit the free space where
+    ``out`` is, counting the scenario files already there as done."""
+    present = sum(1 for _ in out.glob("scenario_*.npz"))
+    need = estimate_bytes(config, max(0, len(plan) - present))
+    free = shutil.disk_usage(out).free
+    if need > free and not force:
+        raise DatasetError(f"{out}: {len(plan) - present} scenarios need about {need / 1e9:.1f} GB, and it has "
+                           f"{free / 1e9:.1f} GB free; generate fewer (--scenarios), free space, or use --force to start anyway")
+
+
 def _open_directory(out: Path, identity: dict, plan: Sequence[PlannedScenario], force: bool) -> None:
     """Make the locked ``out`` ready for a generation of ``identity``: refused when another
     dataset owns it (cleared first with ``force``), stale temporary files removed."""
@@ -408,8 +443,9 @@ def generate(
     A directory belongs to its manifest: one holding another seed, configuration, plan or
     unknown files is refused (:class:`DatasetError`) unless ``force``, which first removes its
     dataset files (others are left alone). A plan longer than the directory's adds scenarios;
-    complete files of the same plan entries are kept. A lock file keeps other generations out.
-    Ctrl-C stops the workers, leaves only complete files and raises :class:`GenerationInterrupted`.
+    complete files of the same plan entries are kept. A lock file keeps other generations out. A
+    plan whose files would not fit the free space (:func:`estimate_bytes`) is refused before
+    anything is written, unless ``force``. Ctrl-C stops the workers, leaves only complete files and raises :class:`GenerationInterrupted`.
     The files are the same whatever runs the scenarios: this process, worker processes or Ray.
 
     Args:
@@ -425,10 +461,17 @@ def generate(
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise DatasetError(f"{out}: not a directory")
+    created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise DatasetError(f"{out}: cannot create the directory: {exc.strerror}") from None
+    try:
+        _check_space(out, config, plan, force)
+    except DatasetError:
+        if created:
+            out.rmdir()  # a refused generation leaves nothing behind
+        raise
     digest = config_hash(config, scenes)
     identity = ownership.identity(seed, digest, plan)
     t0 = time.perf_counter()

@@ -52,7 +52,8 @@ def _generate_arguments(p: argparse.ArgumentParser) -> None:
                       "cpta, the turning case) instead of the paper's configurations", speed=True)
     radar_argument(p)
     p.add_argument("--force", action="store_true",
-                   help="replace the dataset files of an OUT made with another seed, configuration or plan (other files stay)")
+                   help="replace the dataset files of an OUT made with another seed, configuration or plan (other files "
+                        "stay), and start even where the estimated size exceeds the free space")
 
 
 def generate(args: argparse.Namespace) -> int:
@@ -60,7 +61,7 @@ def generate(args: argparse.Namespace) -> int:
 
     from sim.executors import RayCluster
     from sim.families import scene_sources
-    from sim.generate import generate as run, load_generation_config, with_conflict, with_radar
+    from sim.generate import estimate_bytes, generate as run, load_generation_config, with_conflict, with_radar
     from sim.plan import split_plan
     from sim.scene import BUILTIN_SCENES
 
@@ -70,6 +71,7 @@ def generate(args: argparse.Namespace) -> int:
                            conflict.get("ego_speed_kmh"))
     # the held-out scenarios score every layout given (each once, then in the paper's proportions)
     plan = split_plan(args.scenarios, tuple(sorted(scenes)))
+    print(f"{args.out}: {len(plan)} scenarios, about {estimate_bytes(config, len(plan)) / 1e9:.2f} GB", flush=True)
     header = {"created_by": "nlos generate",
               "split": "paper" if args.scenarios is None else f"paper proportions, {args.scenarios} scenarios",
               "scene_files": [str(p) for p in args.scenes] if args.scenes else ([] if args.family else

@@ -410,3 +410,31 @@ def test_lidar_every_second_frame(tmp_path, scenes):
             np.testing.assert_allclose(f["lidar_extrinsics"][m][:3, 3], expected, atol=1e-9)
         # at most one return per beam: 4 rings x 72 azimuths
         assert np.all(np.diff(off) <= 4 * 72)
+
+
+def test_a_dataset_that_would_not_fit_is_refused_before_anything_is_written(tmp_path, scenes, monkeypatch):
+    import shutil as shutil_module
+    from collections import namedtuple
+
+    from sim.generate import estimate_bytes
+
+    need = estimate_bytes(TINY, 2)
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil_module, "disk_usage", lambda path: usage(10 * need, 10 * need - need // 2, need // 2))
+    out = tmp_path / "d"
+    with pytest.raises(DatasetError, match=r"2 scenarios need about .* GB, and .* GB free; generate fewer"):
+        generate(out, scenes, split_plan(2), TINY, seed=5)
+    assert not out.exists()
+    assert generate(out, scenes, split_plan(2), TINY, seed=5, force=True).generated == 2
+
+
+def test_the_size_estimate_scales_with_the_scenarios_and_the_camera():
+    import dataclasses
+
+    from sim.camera import CameraConfig
+    from sim.generate import estimate_bytes
+
+    assert estimate_bytes(TINY, 20) == pytest.approx(10 * estimate_bytes(TINY, 2), abs=10)  # whole bytes
+    bigger = dataclasses.replace(TINY, camera=CameraConfig(width=640, height=320), camera_enabled=True)
+    smaller = dataclasses.replace(bigger, camera_enabled=False)
+    assert estimate_bytes(bigger, 1) > estimate_bytes(smaller, 1) > 0
