@@ -13,7 +13,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -403,17 +402,6 @@ def estimate_bytes(config: GenerationConfig, scenarios: int) -> int:
     return int(frames * per_frame)
 
 
-def _check_space(out: Path, config: GenerationConfig, plan: Sequence[PlannedScenario], force: bool) -> None:
-    """Refuse (unless ``force``) a generation whose files would not fit the free space where
-    ``out`` is, counting the scenario files already there as done."""
-    present = sum(1 for _ in out.glob("scenario_*.npz"))
-    need = estimate_bytes(config, max(0, len(plan) - present))
-    free = shutil.disk_usage(out).free
-    if need > free and not force:
-        raise DatasetError(f"{out}: {len(plan) - present} scenarios need about {need / 1e9:.1f} GB, and it has "
-                           f"{free / 1e9:.1f} GB free; generate fewer (--scenarios), free space, or use --force to start anyway")
-
-
 def _open_directory(out: Path, identity: dict, plan: Sequence[PlannedScenario], force: bool) -> None:
     """Make the locked ``out`` ready for a generation of ``identity``: refused when another
     dataset owns it (cleared first with ``force``), stale temporary files removed."""
@@ -459,19 +447,7 @@ def generate(
     if ray is not None:  # what can fail in seconds fails before the directory is touched
         check_ray(ray)
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise DatasetError(f"{out}: not a directory")
-    created = not out.exists()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise DatasetError(f"{out}: cannot create the directory: {exc.strerror}") from None
-    try:
-        _check_space(out, config, plan, force)
-    except DatasetError:
-        if created:
-            out.rmdir()  # a refused generation leaves nothing behind
-        raise
+    ownership.make_directory(out, lambda present: estimate_bytes(config, max(0, len(plan) - present)), force)
     digest = config_hash(config, scenes)
     identity = ownership.identity(seed, digest, plan)
     t0 = time.perf_counter()

@@ -13,6 +13,7 @@ import json
 import math
 import os
 import re
+import shutil
 import socket
 import time
 from contextlib import contextmanager
@@ -22,7 +23,7 @@ from typing import Callable, Iterator, Sequence
 from .dataset import MANIFEST, SCENARIO_FILE, DatasetError, read_manifest, read_scenario, write_manifest
 from .plan import GrowingPlan, PlannedScenario
 
-__all__ = ["LOCK", "scenario_name", "entry", "identity", "is_complete", "dataset_lock", "claim", "clear",
+__all__ = ["LOCK", "scenario_name", "entry", "identity", "is_complete", "make_directory", "dataset_lock", "claim", "clear",
            "remove_temporary", "Manifest"]
 
 # temporary files of atomic writes (sim.dataset) whose writer died before renaming them
@@ -122,6 +123,26 @@ def dataset_lock(out: Path) -> Iterator[None]:
         yield
     finally:
         path.unlink(missing_ok=True)
+
+
+def make_directory(out: Path, need: Callable[[int], int], force: bool) -> None:
+    """Create ``out`` for a generation whose remaining files take ``need(present)`` bytes
+    (``present``: the scenario files already there), and refuse it (unless ``force``) where they
+    would not fit the free space; a refused generation leaves no directory behind."""
+    if out.exists() and not out.is_dir():
+        raise DatasetError(f"{out}: not a directory")
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DatasetError(f"{out}: cannot create the directory: {exc.strerror}") from None
+    present = sum(1 for p in out.iterdir() if SCENARIO_FILE.fullmatch(p.name))
+    bytes_needed, free = need(present), shutil.disk_usage(out).free
+    if bytes_needed > free and not force:
+        if created:
+            out.rmdir()
+        raise DatasetError(f"{out}: the scenarios still to generate need about {bytes_needed / 1e9:.1f} GB, and it has "
+                           f"{free / 1e9:.1f} GB free; generate fewer (--scenarios), free space, or use --force to start anyway")
 
 
 def _ours(name: str, planned: Callable[[int], bool]) -> bool:

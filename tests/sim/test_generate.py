@@ -422,7 +422,7 @@ def test_a_dataset_that_would_not_fit_is_refused_before_anything_is_written(tmp_
     usage = namedtuple("usage", "total used free")
     monkeypatch.setattr(shutil_module, "disk_usage", lambda path: usage(10 * need, 10 * need - need // 2, need // 2))
     out = tmp_path / "d"
-    with pytest.raises(DatasetError, match=r"2 scenarios need about .* GB, and .* GB free; generate fewer"):
+    with pytest.raises(DatasetError, match=r"still to generate need about .* GB, and it has .* GB free; generate fewer"):
         generate(out, scenes, split_plan(2), TINY, seed=5)
     assert not out.exists()
     assert generate(out, scenes, split_plan(2), TINY, seed=5, force=True).generated == 2
