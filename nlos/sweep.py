@@ -31,7 +31,7 @@ from sim.plan import EgoCycle
 from sim.progress import Progress, prefixed, silent
 from sim.scene import BUILTIN_MATERIALS
 from sim.stats import window_report
-from sim.schema import ConfigError, spec, to_dict
+from sim.schema import ConfigError, FieldError, spec, to_dict
 
 from .bench.config import BenchConfig, Growth
 from .bench.localize import localize, scored_nlos_frames
@@ -89,6 +89,21 @@ def _grown(total: int, frames: int, cfg: SweepConfig) -> int:
     # in integers, with a tenth to spare: the ceiling of 1.1 * target / (frames / total)
     need = -(-11 * cfg.min_nlos_frames * total // (10 * frames)) if frames else math.inf
     return int(min(cfg.max_scenarios, max(total + 1, min(need, math.ceil(GROWTH * total)))))
+
+
+def _parsed(param: str, values: Sequence) -> list:
+    """The sweep's values as the parameter takes them: counts, numbers or material names."""
+    kind = int if param == "pedestrians" else str if param == "wall_material" else float
+    out = []
+    for v in values:
+        try:
+            out.append(kind(v))
+        except (TypeError, ValueError):
+            what = "an integer" if kind is int else "a number"
+            raise ConfigError(f"--values: expected {what} for the {param} sweep, got {v!r}") from None
+    if kind is float and not all(math.isfinite(v) for v in out):
+        raise ConfigError(f"--values: expected finite numbers for the {param} sweep, got {list(values)}")
+    return out
 
 
 def variant(param: str, value, family: FamilySpec, generation: GenerationConfig) -> tuple[FamilySpec, GenerationConfig]:
@@ -189,10 +204,7 @@ def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: S
     built-in name or a .toml file; several: each scenario draws from all of them); returns the JSON written."""
     if param not in PARAMETERS:
         raise ConfigError(f"unknown sweep parameter {param!r}; expected one of {', '.join(PARAMETERS)}")
-    if param in ("pedestrians",):
-        values = [int(v) for v in values]
-    elif param != "wall_material":
-        values = [float(v) for v in values]
+    values = _parsed(param, values)
     out = Path(out)
     git_commit()  # the code this sweep starts on is what its record names
     names = [family] if isinstance(family, (str, Path)) else list(family)
@@ -200,7 +212,10 @@ def run_sweep(param: str, values: list, run: str | Path, out: str | Path, cfg: S
     model, tcfg, _ = load_fusion_run(run, "the sweep")
     variants = []  # every value checked before any work
     for v in values:
-        changed = [variant(param, v, base, cfg.generation) for base in bases]
+        try:
+            changed = [variant(param, v, base, cfg.generation) for base in bases]
+        except FieldError as exc:  # the value breaks a field rule of the family or the generation
+            raise ConfigError(f"--values {v}: out of range for the {param} sweep ({exc})") from None
         variants.append(({fam.family: fam for fam, _ in changed}, changed[0][1]))
     out.mkdir(parents=True, exist_ok=True)
     counted = "NLOS-observed pedestrian-frames" if cfg.grow_on == "observed" else "scored NLOS pedestrian-frames"

@@ -470,7 +470,7 @@ def generate(
 
         try:
             # Ray started (or reached) before the manifest claims a new directory
-            with run_jobs(workers, ray) as run:
+            with run_jobs(max(1, min(workers, len(plan))), ray) as run:  # no idle workers for a small plan
                 manifest.write(complete=False)
                 for entry in progress(run(todo()), total=len(plan), desc="generate"):
                     done.append(entry)

@@ -180,3 +180,19 @@ def test_the_sweep_help_lists_every_parameter(capsys):
     assert main(["sweep", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert all(name in text for name in PARAMETERS)
+
+
+@pytest.mark.parametrize(("values", "fragment"), [
+    (["abc"], "--values: expected a number for the road_width sweep, got 'abc'"),
+    (["nan"], "--values: expected finite numbers for the road_width sweep"),
+    (["100"], "--values 100.0: out of range for the road_width sweep"),
+])
+def test_a_sweep_value_the_parameter_cannot_take_is_one_line_naming_values(tiny_dataset, tiny_config, tmp_path, capsys,
+                                                                          values, fragment):
+    run = tmp_path / "run"
+    assert main(["train", "--data", str(tiny_dataset), "--out", str(run), "--config", str(tiny_config)]) == 0
+    capsys.readouterr()
+    assert main(["sweep", "road_width", "--values", *values, "--run", str(run), "--out", str(tmp_path / "sw")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and fragment in err
+    assert not (tmp_path / "sw" / "data").exists()
