@@ -50,6 +50,29 @@ def _window(meta: dict, f) -> dict:
             "nlos_frames": hidden_seen.sum(axis=0), "speed_kmh": float(round(speed, 1)), "conflict": conflict}
 
 
+#: The meta fields the reader uses, with their types (``radar.mount``: four numbers).
+_META = (("ego", str), ("split", str), ("layout", str), ("frame_rate_hz", (int, float)), ("radar", dict),
+         ("pedestrian_kinds", list), ("scenario", dict))
+_RADAR_META = (("max_range", (int, float)), ("fov_deg", (int, float)), ("mount", list))
+
+
+def _check_meta(file: Path, meta: dict) -> None:
+    """Refuse a scenario file whose meta lacks a field the reader needs, or holds one of another type."""
+    for table, fields, prefix in ((meta, _META, ""), (meta.get("radar"), _RADAR_META, "radar.")):
+        for key, kind in fields:
+            value = table.get(key) if isinstance(table, dict) else None
+            if not isinstance(value, kind) or isinstance(value, bool):
+                raise DatasetError(f"{file}: field 'meta.{prefix}{key}': expected {_kind_name(kind)}, got {value!r}")
+    mount = meta["radar"]["mount"]
+    if len(mount) != 4 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in mount):
+        raise DatasetError(f"{file}: field 'meta.radar.mount': expected [x, y, z, yaw_deg], got {mount!r}")
+
+
+def _kind_name(kind) -> str:
+    names = {str: "a string", dict: "an object", list: "a list", (int, float): "a number"}
+    return names[kind]
+
+
 def _same_dataset(file: Path, meta: dict, manifest: dict, entry: dict) -> None:
     """Refuse a scenario file that is not the one its manifest lists: another seed or
     configuration (a file of another dataset swapped in), another index, split or size."""
@@ -77,6 +100,7 @@ def read_synthetic(path: str | Path, splits: tuple[str, ...] | None = None,
             continue
         with read_scenario(path / entry["file"]) as f:
             meta = f.meta
+            _check_meta(path / entry["file"], meta)
             _same_dataset(path / entry["file"], meta, manifest, entry)
             mount = meta["radar"]["mount"]
             pts = f["radar_points"]

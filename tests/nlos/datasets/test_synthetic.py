@@ -89,3 +89,26 @@ def test_a_scenario_file_of_another_dataset_swapped_in_is_refused(tmp_path, b1):
     shutil.copy(theirs / "scenario_00000.npz", mine / "scenario_00000.npz")
     with pytest.raises(DatasetError, match=r"scenario_00000.npz: field 'seed' is 6 in the file and 5 in the manifest"):
         open_dataset(mine)
+
+
+@pytest.mark.parametrize(("change", "field"), [
+    (lambda meta: meta.pop("radar"), "meta.radar"),
+    (lambda meta: meta.update(frame_rate_hz="ten"), "meta.frame_rate_hz"),
+    (lambda meta: meta["radar"].update(mount=[3.6, 0.0]), "meta.radar.mount"),
+    (lambda meta: meta["radar"].pop("fov_deg"), "meta.radar.fov_deg"),
+])
+def test_a_scenario_file_with_a_missing_or_mistyped_meta_field_is_refused(tmp_path, b1, change, field):
+    from sim.dataset import read_scenario, write_scenario
+    from sim.generate import GenerationConfig, generate
+    from sim.plan import split_plan
+    from sim.sampler import SamplerConfig
+
+    cfg = dataclasses.replace(GenerationConfig(), sampler=SamplerConfig(duration=0.2), camera_enabled=False)
+    generate(tmp_path, {"B1": b1.spec}, split_plan(1), cfg, seed=5)
+    path = tmp_path / "scenario_00000.npz"
+    with read_scenario(path) as f:
+        meta, arrays = dict(f.meta), {k: f[k] for k in f.fields}
+    change(meta)
+    write_scenario(path, meta, arrays)
+    with pytest.raises(DatasetError, match=f"field '{field}'"):
+        open_dataset(tmp_path)
