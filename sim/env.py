@@ -58,7 +58,7 @@ from .route import Route
 from .plan import PlannedScenario
 from .sampler import SamplerConfig
 from .scenario import ScenarioSpec
-from .schema import FieldError, Schema, load_over, spec
+from .schema import ArgumentError, FieldError, Schema, load_over, spec
 from .simulator import RadarFrame, SimulationConfig, Simulator
 
 __all__ = ["ENV_ID", "RewardConfig", "EnvConfig", "load_env_config", "RadarEnv", "advance", "odometry_reading",
@@ -231,11 +231,11 @@ def _acceleration(action) -> float:
     try:
         a = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"action: expected one acceleration (m/s^2) of shape (1,), got {action!r}") from None
+        raise ArgumentError("action", f"expected one acceleration (m/s^2) of shape (1,), got {action!r}") from None
     if a.shape != (1,):
-        raise ValueError(f"action: expected one acceleration (m/s^2) of shape (1,), got shape {a.shape}")
+        raise ArgumentError("action", f"expected one acceleration (m/s^2) of shape (1,), got shape {a.shape}")
     if not np.isfinite(a[0]):
-        raise ValueError(f"action: expected a finite acceleration (m/s^2), got {a[0]}")
+        raise ArgumentError("action", f"expected a finite acceleration (m/s^2), got {a[0]}")
     return float(a[0])
 
 

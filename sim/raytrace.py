@@ -26,7 +26,7 @@ from .geometry import WORLD_EXTENT, crosses_any, rowdot
 from .occluder import EPS, Occluder
 from .paths import Kind, Returns, Scatterers, SpecularPaths, label_from_chain, take_rows
 from .scene import Reflectors, Scene
-from .schema import ConfigError
+from .schema import ArgumentError, ConfigError
 
 __all__ = ["Tracer", "is_nlos", "MAX_REFLECTORS"]
 
@@ -51,14 +51,14 @@ def _points3(value, name: str, single: bool) -> np.ndarray:
     try:
         points = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected {'a point (3,)' if single else 'points (n, 3)'} in metres, got {value!r}") from None
+        raise ArgumentError(name, f"expected {'a point (3,)' if single else 'points (n, 3)'} in metres, got {value!r}") from None
     if single and points.shape != (3,) or not single and (points.ndim != 2 or points.shape[1] != 3):
-        raise ValueError(f"{name}: expected {'a point of shape (3,)' if single else 'points of shape (n, 3)'} in metres, "
-                         f"got shape {points.shape}")
+        raise ArgumentError(name, f"expected {'a point of shape (3,)' if single else 'points of shape (n, 3)'} in metres, "
+                            f"got shape {points.shape}")
     bad = ~(np.abs(points) <= WORLD_EXTENT).all(axis=-1)  # NaN included
     if bad.any():
-        raise ValueError(f"{name}: expected finite coordinates within {WORLD_EXTENT:g} m of the origin, got "
-                         f"{points[bad][:1] if points.ndim == 2 else points}")
+        raise ArgumentError(name, f"expected finite coordinates within {WORLD_EXTENT:g} m of the origin, got "
+                            f"{points[bad][:1] if points.ndim == 2 else points}")
     return points
 
 
@@ -154,7 +154,7 @@ class Tracer:
         """
         origin, targets = _points3(origin, "origin", single=True), _points3(targets, "targets", single=False)
         if isinstance(max_reflections, bool) or not isinstance(max_reflections, (int, np.integer)) or max_reflections < 0:
-            raise ValueError(f"max_reflections: expected an integer >= 0, got {max_reflections!r}")
+            raise ArgumentError("max_reflections", f"expected an integer >= 0, got {max_reflections!r}")
         max_length = np.broadcast_to(np.asarray(max_length, dtype=np.float64), (len(targets),))
         z = np.append(targets[:, 2], origin[2])
         reach = float(max_length.max(initial=0.0))

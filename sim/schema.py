@@ -21,7 +21,7 @@ from typing import Any, Mapping, TypeVar
 
 T = TypeVar("T")
 
-__all__ = ["ConfigError", "FieldError", "Schema", "spec", "from_dict", "load_toml", "load_over", "merge", "overlay", "to_dict"]
+__all__ = ["ConfigError", "FieldError", "ArgumentError", "Schema", "spec", "from_dict", "load_toml", "load_over", "merge", "overlay", "to_dict"]
 
 
 class ConfigError(ValueError):
@@ -42,6 +42,15 @@ class FieldError(ConfigError):
     def __str__(self) -> str:
         where = f"{self.owner}: " if self.owner else ""
         return f"{where}field '{self.field}': {self.message}"
+
+
+class ArgumentError(ValueError):
+    """A function argument out of what it accepts; ``argument`` names it (the message starts
+    with it too)."""
+
+    def __init__(self, argument: str, message: str):
+        super().__init__(f"{argument}: {message}")
+        self.argument = argument
 
 
 class Schema:

@@ -22,7 +22,7 @@ from .paths import Kind, Returns, Scatterers
 from .scenario import ScenarioSpec
 from .scene import OBJECT_KINDS
 from .meshing import build_scene
-from .schema import Schema, spec
+from .schema import ArgumentError, Schema, spec
 
 __all__ = ["SimulationConfig", "PedestrianTruth", "RadarFrame", "Simulator"]
 
@@ -273,8 +273,8 @@ class Simulator:
         # the last frame of a closed-loop episode may fall up to a frame period past the duration
         latest = self.scenario.duration + 1.0 / self.config.radar.frame_rate_hz
         if not 0.0 <= t <= latest:
-            raise ValueError(f"t: expected a time in [0, {latest:g}] s (the scenario's {self.scenario.duration:g} s and a "
-                             f"frame), got {t}")
+            raise ArgumentError("t", f"expected a time in [0, {latest:g}] s (the scenario's {self.scenario.duration:g} s and "
+                                f"a frame), got {t}")
         ego = self.ego if ego is None else ego
         radar, yaw, v_radar = ego.radar_state(t)
         bodies = self.bodies(t)

@@ -334,5 +334,8 @@ def test_reflection_height_follows_the_unfolded_path():
     ([0.0, 0.0, H], np.zeros((1, 3)), 1.5, "max_reflections: expected an integer >= 0"),
 ])
 def test_bad_path_queries_are_refused_by_name(tracer_b1, origin, targets, order, message):
-    with pytest.raises(ValueError, match=message):
+    from sim.schema import ArgumentError
+
+    with pytest.raises(ArgumentError, match=message) as info:
         tracer_b1.specular_paths(np.array(origin), np.array(targets), order)
+    assert message.startswith(info.value.argument)
