@@ -59,7 +59,7 @@ def load_source_config(spec: str | Path, path: str | Path | None) -> Any:
     or None (the reader's defaults) without a file."""
     if path is None:
         return None
-    from sim.schema import from_dict, load_toml
+    from sim.schema import ConfigError, from_dict, load_toml
 
     kind, _ = parse_spec(spec)
     _, cls = _reader(kind)
@@ -67,6 +67,8 @@ def load_source_config(spec: str | Path, path: str | Path | None) -> Any:
         raise DatasetError(f"{path}: the {kind} reader takes no configuration")
     try:
         return from_dict(cls, load_toml(path), source=str(path))
+    except ConfigError:
+        raise  # it names the file already
     except (TypeError, ValueError) as err:
         raise DatasetError(f"{path}: {err}") from err
 
