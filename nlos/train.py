@@ -277,7 +277,11 @@ def _start(model: torch.nn.Module, cfg: TrainConfig, state: dict | None, log) ->
     they fit, or none (the fresh ones). Returns the configuration (with the source's sha256 filled
     in) and the names of the tensors loaded from the source."""
     if state is not None:
-        model.load_state_dict(state["model"])
+        try:
+            model.load_state_dict(state["model"])
+        except (RuntimeError, TypeError, AttributeError) as exc:  # torch lists every key: keep its first line
+            raise RunError(f"the run's last.pt: its weights do not fit the model of its configuration: "
+                           f"{str(exc).splitlines()[0]}") from None
         return cfg, tuple(state["loaded"])
     if not cfg.init.source:
         return cfg, ()

@@ -134,3 +134,14 @@ def test_a_replaced_run_leaves_no_older_state_to_resume(runs, tiny_dataset, tmp_
     assert not RunDir(run).last.exists() and not RunDir(run).best.exists()
     with pytest.raises(RunError, match="nothing to resume \\(it was interrupted before its first epoch ended\\)"):
         train(tiny_dataset, run, None, resume=True)
+
+
+def test_a_resumable_state_whose_weights_do_not_fit_is_one_short_error(runs, tiny_dataset, tmp_path):
+    cut = tmp_path / "cut"
+    shutil.copytree(runs / "cut", cut)
+    state = load_checkpoint(RunDir(cut).last)
+    state["model"] = {f"layer{i}.weight": torch.zeros(3) for i in range(500)}  # torch would list all 500 names
+    torch.save(state, RunDir(cut).last)
+    with pytest.raises(RunError, match="last.pt: its weights do not fit the model of its configuration") as info:
+        train(tiny_dataset, cut, None, resume=True, log=_quiet)
+    assert len(str(info.value)) < 400
