@@ -33,6 +33,7 @@ from .conflict import DEFAULT_SPEED_KMH, ConflictConfig
 from .conflict_sampler import sample_conflict
 from .families import FamilySpec, sample_member, scene_hash
 from . import ownership
+from .ownership import GenerationInterrupted
 from .plan import PlannedScenario
 from .progress import Progress, silent
 from .sampler import SamplerConfig, sample_scenario
@@ -314,15 +315,6 @@ def simulate_scenario(
     rec = _record(scenario, config, seed, plan.index)
     arrays = _radar_arrays(rec) | _camera_arrays(rec.images) | _lidar_arrays(rec.scans)
     return _meta(rec, plan, scene_info, rejected, config, config_hash(config, scenes), seed), arrays
-
-
-class GenerationInterrupted(Exception):
-    """Ctrl-C stopped a generation: ``done`` of ``total`` scenarios are complete in ``out`` (only
-    complete files are left; running the same generation again resumes)."""
-
-    def __init__(self, out: Path, done: int, total: int):
-        super().__init__(f"{out}: interrupted with {done} of {total} scenarios complete; run the same command again to resume")
-        self.out, self.done, self.total = out, done, total
 
 
 def check_dataset(out: str | Path, scenes: dict[str, SceneSpec | FamilySpec], plan: Sequence[PlannedScenario], config: GenerationConfig,

@@ -23,7 +23,7 @@ from typing import Callable, Iterator, Sequence
 from .dataset import MANIFEST, SCENARIO_FILE, DatasetError, read_manifest, read_scenario, write_manifest
 from .plan import GrowingPlan, PlannedScenario
 
-__all__ = ["LOCK", "scenario_name", "entry", "identity", "is_complete", "make_directory", "dataset_lock", "claim", "clear",
+__all__ = ["LOCK", "GenerationInterrupted", "scenario_name", "entry", "identity", "is_complete", "make_directory", "dataset_lock", "claim", "clear",
            "remove_temporary", "Manifest"]
 
 # temporary files of atomic writes (sim.dataset) whose writer died before renaming them
@@ -76,6 +76,15 @@ def is_complete(path: Path, seed: int, digest: str, planned: PlannedScenario) ->
             and meta.get("ego") == planned.ego and meta.get("split") == planned.split
             and planned.layout in (None, meta.get("layout")))
     return meta if same else None
+
+
+class GenerationInterrupted(Exception):
+    """Ctrl-C stopped a generation: ``done`` of ``total`` scenarios are complete in ``out`` (only
+    complete files are left; running the same generation again resumes)."""
+
+    def __init__(self, out: Path, done: int, total: int):
+        super().__init__(f"{out}: interrupted with {done} of {total} scenarios complete; run the same command again to resume")
+        self.out, self.done, self.total = out, done, total
 
 
 def _lock_holder(path: Path) -> dict | None:

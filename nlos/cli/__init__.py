@@ -94,7 +94,7 @@ def _drop_stdout() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from sim.generate import GenerationInterrupted
+    from sim.ownership import GenerationInterrupted
 
     argv = _glue_coordinates(sys.argv[1:] if argv is None else list(argv))
     command = next((a for a in argv if not a.startswith("-")), None)

@@ -6,8 +6,6 @@ from __future__ import annotations
 import argparse
 import json
 
-from sim.conflict import ConflictConfig
-
 from .args import (config_flag, config_values, data_arguments, existing_file, integer, new_or_directory, radar_argument,
                    ray_address, seed_argument)
 
@@ -23,6 +21,8 @@ def open_data(args: argparse.Namespace, splits: tuple[str, ...] | None = None) -
 
 def conflict_flags(p: argparse.ArgumentParser, kind_help: str, speed: bool) -> None:
     """``--conflict KIND`` (and ``--ego-speed``), read by :func:`sim.generate.with_conflict`."""
+    from sim.conflict import ConflictConfig
+
     config_flag(p, ConflictConfig, "kind", "--conflict", help=kind_help)
     if speed:
         config_flag(p, ConflictConfig, "ego_speed_kmh", "--ego-speed", metavar="KMH",
@@ -59,6 +59,7 @@ def _generate_arguments(p: argparse.ArgumentParser) -> None:
 def generate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from sim.conflict import ConflictConfig
     from sim.executors import RayCluster
     from sim.families import scene_sources
     from sim.generate import estimate_bytes, generate as run, load_generation_config, with_conflict, with_radar
