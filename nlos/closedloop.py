@@ -9,7 +9,10 @@ and one AEB policy, told apart by what it perceives pedestrians by:
   that does not use the reflections sees);
 * ``nlos_aware``: tracks of all the method's estimates, direct and mirrored (:class:`OnlineLocalizer`,
   :class:`nlos.tracking.Tracker`);
-* ``oracle``: the ground-truth pedestrians.
+* ``oracle``: the ground-truth pedestrians;
+* ``physical_limit``: the ground truth of each pedestrian from the first frame the radar detects
+  it in (``min_points`` points, directly or through reflections) on: the ceiling of what any
+  perception of these radar frames could give.
 
 The ego's side is the same for all: the odometry readings of the observation, dead-reckoned from
 the start pose (the data pipeline's odometry frame), give the distance along the known route and
@@ -74,7 +77,7 @@ __all__ = ["POLICIES", "ClosedLoopConfig", "Odometer", "OnlineLocalizer", "Episo
            "run_closed_loop"]
 
 #: The policies, in the order of the tables.
-POLICIES = ("no_aeb", "los_only", "nlos_aware", "oracle")
+POLICIES = ("no_aeb", "los_only", "nlos_aware", "oracle", "physical_limit")
 #: The metrics of every policy and speed.
 METRICS = ("collision_rate", "impact_speed_kmh", "ncap_score", "min_ttc_s", "warning_lead_s", "false_warnings_per_km")
 
@@ -257,6 +260,7 @@ def run_episode(env: RadarEnv, seed: int, policy: str, cfg: ClosedLoopConfig, lo
     warnings, true_ttc = [], []
     collided, impact, steps, wall, braking = False, 0.0, 0, 0.0, False
     hit, onset = -1, None  # onset: (time, perceived and true time to collision) of the first braking
+    detected = np.zeros(len(info["pedestrians"]["present"]), dtype=bool)  # by pedestrian, for physical_limit
     while True:
         t0 = time.perf_counter()
         now = info["time"]
@@ -269,6 +273,10 @@ def run_episode(env: RadarEnv, seed: int, policy: str, cfg: ClosedLoopConfig, lo
         # what the policy perceives, world (odometry) frame
         if policy == "oracle":
             seen, seen_v = truth, truth_v
+        elif policy == "physical_limit":
+            detected |= supported(info["radar_instance"], is_pedestrian(info["radar_label"]), len(detected), cfg.min_points)
+            known = detected[present]
+            seen, seen_v = truth[known], truth_v[known]
         elif tracker is not None:
             est = localizer(now, obs["radar"][obs["radar_mask"] == 1], odo.pose, obs.get("camera"))
             keep = est.source == SOURCE_DIRECT if policy == "los_only" else np.ones(len(est), dtype=bool)

@@ -57,7 +57,7 @@ def test_bench_writes_every_table_summary_and_figure(tiny_dataset, tmp_path):
     assert "early_detection_s" in s and "command" in s and s["config"]["seed"] == 3
     assert set(s["out_of_distribution"]) == {"cross", "y_junction"} and s["git_commit"] and "numpy" in s["versions"]
     assert "interrupted" not in s and (out / "data_ood" / "cross" / "manifest.json").exists()
-    for policy in ("no_aeb", "los_only", "nlos_aware", "oracle"):
+    for policy in ("no_aeb", "los_only", "nlos_aware", "oracle", "physical_limit"):
         assert set(s["closed_loop"][policy]["collision_rate"]) == {"20"}
     assert "### Closed loop" in (out / "tables.md").read_text()
     # the stress test: the ego-speed sweep of cpna conflicts, with the physical window beside the method's figures

@@ -155,3 +155,19 @@ def test_the_summary_scores_collisions_impacts_and_the_paired_test_by_hand():
     # at 40 km/h: red (35, 25), brown (12, 15), orange (5), green (3 avoided) for LOS-only
     assert theirs["ncap_score"]["40"] == pytest.approx((0 + 0.25 + 0.5 + 0 + 0.25 + 3 * 1.0) / 8)
     assert ours["ncap_score"]["40"] == pytest.approx((7 * 1.0 + 0.5) / 8)
+
+
+def test_the_physical_limit_knows_a_pedestrian_only_once_the_radar_has_detected_it():
+    import dataclasses
+
+    cfg = ClosedLoopConfig()
+    env = RadarEnv(config=EnvConfig(simulation=FAST))
+    oracle = run_episode(env, 0, "oracle", cfg, scenario=_crossing())
+    # the crossing pedestrian is in plain sight: detected in the first frames, it is known as early as the
+    # oracle knows it, so both brake alike
+    limit = run_episode(env, 0, "physical_limit", cfg, scenario=_crossing())
+    assert not limit.collided and limit.brake_onset == pytest.approx(oracle.brake_onset)
+    # a radar that can never gather enough points on it never knows it: the driver alone, and the collision
+    blind = run_episode(env, 0, "physical_limit", dataclasses.replace(cfg, min_points=10_000), scenario=_crossing())
+    alone = run_episode(env, 0, "no_aeb", cfg, scenario=_crossing())
+    assert blind.collided and blind.brake_onset is None and blind.steps == alone.steps
