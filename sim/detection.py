@@ -198,30 +198,16 @@ def _resolve(inc: _Incident, config: RadarConfig) -> _Cells:
     na = _angle_cells(config)
     ab = np.clip(np.floor((sine + 1.0) / ds).astype(np.int64), 0, na - 1)
     key = (rb * nd + db) * na + ab
-    # cells in key order; the strongest contributor of each comes first in its cell
-    order = np.lexsort((-p, key))
-    starts = np.flatnonzero(np.diff(key[order], prepend=-1))
-    n_cells = len(starts)
-    inverse = np.empty(len(key), dtype=np.int64)
-    inverse[order] = np.repeat(np.arange(n_cells), np.diff(starts, append=len(key)))
-    power = np.bincount(inverse, weights=p, minlength=n_cells)
     # a neighbour bin reports the edge of its own bin nearest to the target
     r_in_bin = np.clip(inc.range[lit], rb * dr, (rb + 1) * dr)
     v_centre = db * dv - config.max_doppler
     v_in_bin = v_centre + np.clip(_fold(inc.doppler[lit] - v_centre, config.max_doppler), -dv / 2, dv / 2)
+    # cells in key order; the strongest contributor of each comes first in its cell
+    order = np.lexsort((-p, key))
+    from .kernels import merge_cells  # numba loads with the first radar frame, not with the package
 
-    def mean(values: np.ndarray) -> np.ndarray:
-        return np.bincount(inverse, weights=p * values, minlength=n_cells) / power
-
-    return _Cells(
-        key=key[order[starts]],
-        power=power,
-        range=mean(r_in_bin),
-        sine=mean(sine),
-        doppler=mean(v_in_bin),
-        merged=np.bincount(inverse, minlength=n_cells),
-        strongest=lit[order[starts]],
-    )
+    cell_key, power, means, merged, strongest = merge_cells(key, p, np.vstack([r_in_bin, sine, v_in_bin]), order)
+    return _Cells(key=cell_key, power=power, range=means[0], sine=means[1], doppler=means[2], merged=merged, strongest=lit[strongest])
 
 
 def _angle_cells(config: RadarConfig) -> int:

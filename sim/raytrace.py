@@ -18,7 +18,7 @@ queries in :mod:`sim.occluder`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from .beams import GROW, Beams, Blockers, Mirrors, Targets, beam_members, trace_beams
@@ -108,6 +108,67 @@ class _Legs:
         return refl, pts
 
 
+@dataclass(frozen=True)
+class _Open:
+    """Paths that the static scene leaves open, with the Embree rays (origin, unit, tfar, test;
+    path-major) of their legs and the path each leg belongs to (``owner``), for the occluders
+    that move."""
+
+    paths: SpecularPaths
+    rays: tuple
+    owner: np.ndarray
+
+    def unblocked(self, dynamic: Occluder | None) -> tuple[np.ndarray, int]:
+        """Indices of the paths whose legs ``dynamic`` leaves open too, and the rays it took."""
+        if dynamic is None or not dynamic.n_triangles:
+            return np.arange(len(self.paths)), 0
+        origin, unit, tfar, test = self.rays
+        hit = dynamic.occluded(origin, unit, tfar) & test
+        blocked = np.zeros(len(self.paths), dtype=bool)
+        blocked[self.owner[hit]] = True
+        return np.flatnonzero(~blocked), len(origin)
+
+    def by_target(self) -> "_Open":
+        """The same paths in stable order of their targets."""
+        order = np.argsort(self.paths.target, kind="stable")
+        rank = np.empty(len(order), dtype=np.int64)
+        rank[order] = np.arange(len(order))
+        # the rays stay where they are: each leg follows its path to its new place
+        return _Open(self.paths.take(order), self.rays, rank[self.owner])
+
+    def through(self, dynamic: Occluder | None) -> SpecularPaths:
+        """The paths that ``dynamic`` leaves open too."""
+        keep, rays = self.unblocked(dynamic)
+        return replace(self.paths.take(keep), rays=self.paths.rays + rays)
+
+
+@dataclass(frozen=True)
+class _Still:
+    """What a radar that stands still sees of the static scatterers: their paths and the radar's
+    loops that the static scene leaves open (by target, loops last), the returns through the
+    scatterers with the paths each takes out and back, and the loops' returns."""
+
+    open: _Open
+    combos: Returns
+    out: np.ndarray
+    back: np.ndarray
+    loops: Returns
+
+
+def _return_targets(sc: Scatterers, radar: np.ndarray, max_length: float, radar_last: bool):
+    """The one-way targets of :meth:`Tracer.returns`: the scatterers ``sc`` and, with
+    ``radar_last``, the radar itself; their clearances, the longest one-way path that can still
+    come back within ``max_length`` and the normals of surface targets."""
+    last = 1 if radar_last else 0
+    dist = np.linalg.norm(sc.position - radar, axis=1)
+    return (np.vstack([sc.position, np.tile(radar, (last, 1))]), np.append(sc.clearance, np.zeros(last)),
+            np.append(max_length - dist, np.full(last, max_length)), np.vstack([sc.normal, np.zeros((last, 2))]))
+
+
+def _same_scatterers(a: Scatterers, b: Scatterers) -> bool:
+    return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in Scatterers.__dataclass_fields__)
+
+
 class Tracer:
     """Specular path finder and return tracer for one scene (static geometry built once)."""
 
@@ -125,6 +186,9 @@ class Tracer:
         r = scene.reflectors
         self._p1x, self._p1y = np.ascontiguousarray(r.p1[:, 0]), np.ascontiguousarray(r.p1[:, 1])
         self._zmin, self._zmax = r.zmin, r.zmax
+        self._beam_memo: tuple | None = None
+        self._last_call: tuple | None = None
+        self._still: _Still | None = None
 
     # --- one-way paths ---------------------------------------------------------------------
 
@@ -162,7 +226,13 @@ class Tracer:
         return self._paths(origin, targets, max_reflections, [(b, None) for b in beams], dynamic, clearance, max_length)
 
     def _paths(self, origin, targets, R, orders, dynamic, clearance, max_length, facing=None) -> SpecularPaths:
-        """:meth:`specular_paths` through precomputed beams (computed for these heights or wider).
+        """:meth:`specular_paths` through precomputed beams (computed for these heights or wider);
+        the arguments as for :meth:`_candidates`."""
+        return self._visible(self._candidates(origin, targets, R, orders, clearance, max_length, facing), R, dynamic)
+
+    def _candidates(self, origin, targets, R, orders, clearance, max_length, facing=None) -> list[_Legs]:
+        """The candidate paths of :meth:`_paths`, one :class:`_Legs` per order (direct first),
+        before any visibility test.
 
         Args:
             R: reflections per path at most (the width of the result's reflector arrays).
@@ -186,7 +256,7 @@ class Tracer:
                 grids[key] = Targets(tx[only], ty[only])
             ti, refl, pts = self._back_trace(origin, (tx, ty), grids[key], only, level, dz, max_length, facing)
             parts.append(self._legs(origin, (tx, ty, tz), ti, refl, pts, clearance, facing))
-        return self._visible(parts, R, dynamic)
+        return parts
 
     def _back_trace(self, origin, coords, grid: Targets, only, level: Beams, dz, max_length, facing):
         """Reflection points of every (target, sequence) of one order whose target lies in one of
@@ -284,32 +354,35 @@ class Tracer:
     def _visible(self, parts: list[_Legs], R: int, dynamic: Occluder | None) -> SpecularPaths:
         """Keep the candidate paths (one :class:`_Legs` per order) whose every leg is unobstructed;
         every leg is tested in one Embree call per scene."""
+        return self._open(parts, R).through(dynamic)
+
+    def _open(self, parts: list[_Legs], R: int) -> _Open:
+        """The candidate paths (one :class:`_Legs` per order) that the static scene leaves open,
+        all their legs tested in one Embree call."""
         rays = [q.rays() for q in parts]
         legs = np.cumsum([0] + [len(r[0]) for r in rays])
         origin, unit, tfar, test = (np.concatenate([r[k] for r in rays]) for k in range(4))
         blocked = self.static.occluded(origin, unit, tfar) & test
-        n_rays = len(origin)
-        if dynamic is not None and dynamic.n_triangles:
-            # only legs of paths the static scene leaves open need the bodies
-            open_path = [~blocked[a:b].reshape(q.length.shape).any(axis=1) for q, a, b in zip(parts, legs[:-1], legs[1:])]
-            rest = np.flatnonzero(np.concatenate([np.repeat(o, q.order + 1) for q, o in zip(parts, open_path)]))
-            blocked[rest] = dynamic.occluded(origin[rest], unit[rest], tfar[rest]) & test[rest]
-            n_rays += len(rest)
-        good = [np.flatnonzero(~blocked[a:b].reshape(q.length.shape).any(axis=1)) for q, a, b in zip(parts, legs[:-1], legs[1:])]
+        open_path = [~blocked[a:b].reshape(q.length.shape).any(axis=1) for q, a, b in zip(parts, legs[:-1], legs[1:])]
+        rest = np.flatnonzero(np.concatenate([np.repeat(o, q.order + 1) for q, o in zip(parts, open_path)]))
+        good = [np.flatnonzero(o) for o in open_path]
         target = np.concatenate([q.target[g] for q, g in zip(parts, good)])
         reflector = np.concatenate([q.padded(g, R)[0] for q, g in zip(parts, good)])
         gain = np.prod(np.where(reflector >= 0, self._gain[np.maximum(reflector, 0)], 1.0), axis=1)
-        return SpecularPaths(
+        n_reflections = np.concatenate([np.full(len(g), q.order) for q, g in zip(parts, good)])
+        paths = SpecularPaths(
             target=target,
-            n_reflections=np.concatenate([np.full(len(g), q.order) for q, g in zip(parts, good)]),
+            n_reflections=n_reflections,
             reflector=reflector,
             points=np.concatenate([q.padded(g, R)[1] for q, g in zip(parts, good)]),
             length=np.concatenate([np.sum(q.length[g], axis=1) for q, g in zip(parts, good)]),
             depart=np.concatenate([q.unit(g, 0) for q, g in zip(parts, good)]),
             arrive=np.concatenate([q.unit(g, q.order) for q, g in zip(parts, good)]),
             gain=gain,
-            rays=n_rays,
+            rays=len(origin),
         )
+        owner = np.repeat(np.arange(len(target)), n_reflections + 1)
+        return _Open(paths, (origin[rest], unit[rest], tfar[rest], test[rest]), owner)
 
     # --- radar returns -----------------------------------------------------------------------
 
@@ -322,6 +395,7 @@ class Tracer:
         max_order: int = 3,
         max_length: float = np.inf,
         dynamic: Occluder | None = None,
+        fixed: int = 0,
     ) -> Returns:
         """All returns up to ``max_order`` interactions with total length <= ``max_length``.
 
@@ -329,55 +403,91 @@ class Tracer:
             radar: (3,) radar phase centre, world. radar_velocity: (3,) m/s.
             scatterers: the frame's diffuse scatterers.
             dynamic: occluders that move (pedestrian bodies).
+            fixed: the first ``fixed`` scatterers belong to the static scene (wall patches,
+                clutter). While the radar stands still and they stay the same from call to call,
+                their paths and returns are found once and only tested against ``dynamic`` again.
         """
         radar = np.asarray(radar, dtype=np.float64)
         radar_velocity = np.asarray(radar_velocity, dtype=np.float64)
         # two reflections each way reach every labelled class; longer one-way chains would only add
         # weak order-4 ghosts at a high cost
         one_way = min(max(max_order - 1, 0), 2)
-        n = len(scatterers)
-        # the radar is the last target: its loops are the paths that come back to it
-        targets = np.vstack([scatterers.position, radar])
-        z = targets[:, 2]
-        beams = self.beams(radar, one_way, (z.min(), z.max()), max_length)
-        orders = [(b, None) for b in beams]
-        if len(beams) == one_way and max_order > one_way:
-            # the loops stay at the radar's height, where lower solids hide too
-            use = self.blockers.covering(radar[2], radar[2])
-            start = beams[-1] if beams else None
-            loops = trace_beams(radar[:2], self.mirrors, self.blockers, use, max_order, max_length, radar[:2], start)
-            orders += [(b, np.array([n])) for b in loops]
-        dist = np.linalg.norm(scatterers.position - radar, axis=1)
-        paths = self._paths(
-            radar,
-            targets,
-            max_order,
-            orders,
-            dynamic,
-            np.append(scatterers.clearance, 0.0),
-            np.append(max_length - dist, max_length),
-            np.vstack([scatterers.normal, np.zeros((1, 2))]),
-        )
+        z = np.append(scatterers.position[:, 2], radar[2])
+        # the heights only matter through the solids that hide
+        use = self.blockers.covering(float(z.min()), float(z.max()))
+        key = (radar.tobytes(), radar_velocity.tobytes(), use.tobytes(), one_way, max_order, float(max_length), fixed)
+        beams = self._return_beams(key, radar, use, one_way, max_order, max_length)
+        still = self._standing(key, scatterers.take(slice(0, fixed)), radar, radar_velocity, beams, max_order, max_length)
+        if still is None:
+            return self._traced(radar, radar_velocity, scatterers, beams, max_order, max_length, dynamic)
+        moving = self._traced(radar, radar_velocity, scatterers, beams, max_order, max_length, dynamic, first=fixed, loops=False)
+        keep, rays = still.open.unblocked(dynamic)
+        ok = np.zeros(len(still.open.paths), dtype=bool)
+        ok[keep] = True
+        parts = [still.combos.take(np.flatnonzero(ok[still.out] & ok[still.back])), moving,
+                 still.loops.take(np.flatnonzero(ok[len(still.open.paths) - len(still.loops):]))]
+        return replace(Returns.concat(parts), rays=rays + moving.rays)
+
+    def _traced(self, radar, v_radar, sc: Scatterers, beams, max_order, max_length, dynamic, first: int = 0,
+                loops: bool = True) -> Returns:
+        """The returns through scatterers ``first`` .. of ``sc``, and the radar's own loops
+        (``loops``), from the beams of :meth:`_return_beams`."""
+        part = sc.take(slice(first, None))
+        n = len(part)
+        # the radar is the last target (with ``loops``): its loops are the paths that come back to it
+        orders = [(b, None if one_way else np.array([n])) for b, one_way in beams if one_way or loops]
+        targets, clearance, reach, facing = _return_targets(part, radar, max_length, loops)
+        paths = self._paths(radar, targets, max_order, orders, dynamic, clearance, reach, facing)
         # by target, stable: the radar's own paths come last, in their order
         paths = paths.take(np.argsort(paths.target, kind="stable"))
         split = int(np.searchsorted(paths.target, n))
-        combos = self._combine(paths.take(slice(0, split)), scatterers, radar_velocity, max_order, max_length)
-        loops = self._loops(paths.take(slice(split, None)), radar_velocity, max_order)
-        return Returns.concat([combos, loops])
+        ends = replace(paths.take(slice(0, split)), target=paths.target[:split] + first)
+        combos = self._combine(ends, sc, v_radar, max_order, max_length)[0]
+        return Returns.concat([combos, self._loops(paths.take(slice(split, None)), v_radar, max_order)])
 
-    def _combine(self, paths, sc: Scatterers, v_radar, max_order, max_length) -> Returns:
-        """Pair outbound and return paths (sorted by scatterer) through the same scatterer."""
-        counts = np.bincount(paths.target, minlength=len(sc))
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        # every ordered pair (out, back) of paths to the same scatterer
-        per_path = counts[paths.target]
-        out_i = np.repeat(np.arange(len(paths)), per_path)
-        within = np.arange(len(out_i)) - np.repeat(np.cumsum(per_path) - per_path, per_path)
-        back_i = starts[paths.target[out_i]] + within
-        order = paths.n_reflections[out_i] + paths.n_reflections[back_i] + 1
-        length = paths.length[out_i] + paths.length[back_i]
-        keep = np.flatnonzero((order <= max_order) & (length <= max_length))
-        out_i, back_i, order, length = out_i[keep], back_i[keep], order[keep], length[keep]
+    def _standing(self, key: tuple, fixed: Scatterers, radar, v_radar, beams, max_order, max_length) -> "_Still | None":
+        """The static scatterers' share of the returns when this call repeats the last one
+        (``key``: the radar's pose and motion and the settings; ``fixed``: the same static
+        scatterers), built on the first repeat; None while the radar moves."""
+        last, self._last_call = self._last_call, (key, fixed)
+        if last is None or last[0] != key or not _same_scatterers(last[1], fixed):
+            self._still = None
+            return None
+        if self._still is None:
+            n = len(fixed)
+            orders = [(b, None if one_way else np.array([n])) for b, one_way in beams]
+            targets, clearance, reach, facing = _return_targets(fixed, radar, max_length, True)
+            parts = self._candidates(radar, targets, max_order, orders, clearance, reach, facing)
+            found = self._open(parts, max_order).by_target()
+            split = int(np.searchsorted(found.paths.target, n))
+            combos, out, back = self._combine(found.paths.take(slice(0, split)), fixed, v_radar, max_order, max_length)
+            self._still = _Still(found, combos, out, back, self._loops(found.paths.take(slice(split, None)), v_radar, max_order))
+        return self._still
+
+    def _return_beams(self, key: tuple, radar, use, one_way, max_order, max_length) -> list[tuple[Beams, bool]]:
+        """The beams of :meth:`returns` from ``radar`` (3,) past the solids ``use``: those of every
+        target up to ``one_way`` reflections (flag True), then those of the radar's own loops up to
+        ``max_order`` (False). A radar that stands still asks for the same beams (``key``) every
+        frame, so the last answer is kept."""
+        if self._beam_memo is not None and self._beam_memo[0] == key:
+            return self._beam_memo[1]
+        beams = trace_beams(radar[:2], self.mirrors, self.blockers, use, one_way, max_length)
+        orders = [(b, True) for b in beams]
+        if len(beams) == one_way and max_order > one_way:
+            # the loops stay at the radar's height, where lower solids hide too
+            at_radar = self.blockers.covering(radar[2], radar[2])
+            start = beams[-1] if beams else None
+            loops = trace_beams(radar[:2], self.mirrors, self.blockers, at_radar, max_order, max_length, radar[:2], start)
+            orders += [(b, False) for b in loops]
+        self._beam_memo = (key, orders)
+        return orders
+
+    def _combine(self, paths, sc: Scatterers, v_radar, max_order, max_length) -> tuple[Returns, np.ndarray, np.ndarray]:
+        """Pair outbound and return paths (sorted by scatterer) through the same scatterer: the
+        returns and the indices of their out and back paths."""
+        from .kernels import chain_rows, pair_paths  # numba loads with the first radar frame, not with the package
+
+        out_i, back_i, order, length = pair_paths(paths.target, paths.n_reflections, paths.length, len(sc), max_order, max_length)
         j = paths.target[out_i]
 
         d_out, d_back = take_rows(paths.depart, out_i), take_rows(paths.depart, back_i)
@@ -397,11 +507,7 @@ class Tracer:
         # each interaction from TX to RX as a row of one table: the out path's reflections, the
         # scatterer, the back path's reflections in reverse, then padding
         R = paths.reflector.shape[1]
-        nr_out, nr_back = paths.n_reflections[out_i][:, None], paths.n_reflections[back_i][:, None]
-        col = np.arange(max(max_order, 1))[None]
-        scatterer_row, pad_row = len(paths) * R + j[:, None], len(paths) * R + len(sc)
-        back_row = back_i[:, None] * R + nr_out + nr_back - col
-        row = np.where(col < nr_out, out_i[:, None] * R + col, np.where(col == nr_out, scatterer_row, np.where(col <= nr_out + nr_back, back_row, pad_row)))
+        row = chain_rows(out_i, back_i, j, paths.n_reflections.astype(np.int64), R, max(max_order, 1), len(paths), len(sc))
         refl = paths.reflector.ravel()
         chain_refl = np.concatenate([refl, np.full(len(sc) + 1, -1)])[row]
         refl_obj = np.where(refl >= 0, self.reflectors.object_id[np.maximum(refl, 0)], -1)
@@ -426,7 +532,7 @@ class Tracer:
             instance=sc.instance[j],
             scatterer_position=take_rows(sc.position, j),
             rays=paths.rays,
-        )
+        ), out_i, back_i
 
     def _loops(self, paths, v_radar, max_order) -> Returns:
         """Pure specular loops radar -> wall(s) -> radar (normal incidence and corners), from the

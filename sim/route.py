@@ -8,6 +8,7 @@ that are exact (closed form) at any time, so Doppler and finite differences agre
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -157,12 +158,17 @@ class SpeedProfile:
         inside = (i >= 0) & (i < len(slope))
         return np.where(inside, slope[np.clip(i, 0, len(slope) - 1)], 0.0)
 
+    @cached_property
+    def _knots(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Times (s) from t = 0, speeds (m/s) and distances travelled (m) at the knots."""
+        knots_t = np.concatenate([[0.0], self.times])
+        knots_v = self.speed(knots_t)
+        return knots_t, knots_v, np.concatenate([[0.0], np.cumsum(np.diff(knots_t) * (knots_v[1:] + knots_v[:-1]) / 2)])
+
     def distance(self, t: np.ndarray) -> np.ndarray:
         """Distance travelled since t = 0 (m), exact for the piecewise-linear speed."""
         t = np.asarray(t, dtype=np.float64)
-        knots_t = np.concatenate([[0.0], self.times])
-        knots_v = self.speed(knots_t)
-        cum = np.concatenate([[0.0], np.cumsum(np.diff(knots_t) * (knots_v[1:] + knots_v[:-1]) / 2)])
+        knots_t, knots_v, cum = self._knots
         i = np.clip(np.searchsorted(knots_t, t, side="right") - 1, 0, len(knots_t) - 1)
         dt = t - knots_t[i]
         v0 = knots_v[i]

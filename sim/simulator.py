@@ -228,7 +228,8 @@ class Simulator:
         return [_lift(b, g) for b, g in zip(bodies, ground)]
 
     def scatterers(self, t: float, radar: np.ndarray, bodies: list[BodyState] | None = None) -> tuple[Scatterers, Occluder]:
-        """The frame's scatterers (wall patches near the radar, clutter, bodies) and body occluder."""
+        """The frame's scatterers (wall patches near the radar, clutter, then the bodies: the static
+        ones first) and body occluder."""
         radar_cfg = self.config.radar
         pt = self._patches
         rel = pt["position"] - radar
@@ -279,6 +280,7 @@ class Simulator:
         radar, yaw, v_radar = ego.radar_state(t)
         bodies = self.bodies(t)
         sc, occluder = self.scatterers(t, radar, bodies)
+        fixed = int(np.count_nonzero(sc.kind != Kind.PEDESTRIAN))
         cfg = self.config
         returns = self.tracer.returns(
             radar,
@@ -287,6 +289,7 @@ class Simulator:
             max_order=cfg.max_order,
             max_length=2 * cfg.radar.max_range,
             dynamic=occluder,
+            fixed=fixed,
         )
         detections = detect(returns, radar, yaw, cfg.radar, rng)
         truth = replace(self.pedestrian_truth(t, radar[:2]), los=self.line_of_sight(radar, yaw, sc, occluder))

@@ -339,3 +339,40 @@ def test_bad_path_queries_are_refused_by_name(tracer_b1, origin, targets, order,
     with pytest.raises(ArgumentError, match=message) as info:
         tracer_b1.specular_paths(np.array(origin), np.array(targets), order)
     assert message.startswith(info.value.argument)
+
+
+def _returns_equal(a, b) -> bool:
+    return all(np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True) for f in a.__dataclass_fields__ if f != "rays")
+
+
+def test_a_standing_radar_keeps_its_static_share_exactly(b1):
+    from dataclasses import replace
+
+    from sim.sampler import demo_scenario
+    from sim.simulator import SimulationConfig, Simulator
+
+    sim = Simulator(demo_scenario(b1.spec, np.random.default_rng(3), ego_speed_kmh=0.0), SimulationConfig(), seed=0)
+    reach = 2 * sim.config.radar.max_range
+
+    def both(t, tracer=sim.tracer, radar_shift=(0.0, 0.0, 0.0), rcs_scale=1.0):
+        radar, _, v = sim.ego.radar_state(t)
+        radar = radar + np.array(radar_shift)
+        sc, occ = sim.scatterers(t, radar)
+        fixed = int(np.count_nonzero(sc.kind != Kind.PEDESTRIAN))
+        sc = replace(sc, rcs=np.where(np.arange(len(sc)) == 0, rcs_scale, 1.0) * sc.rcs)
+        kept = tracer.returns(radar, v, sc, max_order=3, max_length=reach, dynamic=occ, fixed=fixed)
+        fresh = Tracer(b1).returns(radar, v, sc, max_order=3, max_length=reach, dynamic=occ, fixed=fixed)
+        return kept, fresh, fixed
+
+    static_counts = set()
+    for t in np.linspace(0.5, 6.0, 6):
+        kept, fresh, fixed = both(t)
+        assert _returns_equal(kept, fresh), t
+        static_counts.add(int(np.count_nonzero((kept.scatterer >= 0) & (kept.scatterer < fixed))))
+    assert sim.tracer._still is not None  # the later frames came from the kept share
+    # the walking bodies hide different static paths from frame to frame
+    assert len(static_counts) > 1
+    # a radar moved by a centimetre, or a static scatterer that changed, is traced afresh
+    for change in ({"radar_shift": (0.01, 0.0, 0.0)}, {"rcs_scale": 2.0}):
+        kept, fresh, _ = both(6.0, **change)
+        assert _returns_equal(kept, fresh), change
