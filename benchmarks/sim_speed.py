@@ -20,6 +20,7 @@ import argparse  # noqa: E402
 import contextlib  # noqa: E402
 import cProfile  # noqa: E402
 import dataclasses  # noqa: E402
+import json  # noqa: E402
 import math  # noqa: E402
 import pstats  # noqa: E402
 import subprocess  # noqa: E402
@@ -33,6 +34,8 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from common import RESULTS, ROOT, write_result  # noqa: E402
+
+from sim.provenance import git_commit  # noqa: E402
 
 from sim.actors import body_mesh  # noqa: E402
 from sim.camera import Appearance, Camera, CameraConfig, Lighting  # noqa: E402
@@ -52,6 +55,80 @@ PATHS_QUERY = (
     "t = Tracer(load_scene('scenes/b1.toml')); "
     "p = t.specular_paths(np.array([-6.0, -1.0, 0.6]), np.array([[3.0, 10.0, 0.6]]), 2); print(len(p))"
 )
+
+
+#: Rates of one code tree in a fresh process (``argv``: tree, frames, env steps): labelled radar
+#: frames/s on B1 with a standing and a driving ego, and radar-only environment steps/s; and the
+#: first frame's time against a later one's (what compiling or loading kernels costs).
+RATE_SCRIPT = """
+import json, sys, time
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+from sim.env import EnvConfig, RadarEnv
+from sim.meshing import load_scene
+from sim.sampler import demo_scenario
+from sim.simulator import SimulationConfig, Simulator
+scene = load_scene(sys.argv[1] + '/scenes/b1.toml')
+out = {}
+for name, speed in (('standing', 0.0), ('driving', 10.8)):
+    sim = Simulator(demo_scenario(scene.spec, np.random.default_rng(0), ego_speed_kmh=speed), SimulationConfig(), seed=0)
+    times = sim.frame_times()[: int(sys.argv[2])]
+    t0 = time.perf_counter(); sim.frame(times[0], np.random.default_rng(0)); first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for i, t in enumerate(times):
+        sim.frame(t, np.random.default_rng([0, i]))
+    out[name] = len(times) / (time.perf_counter() - t0)
+    out.setdefault('first_frame_s', first)
+    out.setdefault('later_frame_s', 1 / out[name])
+env = RadarEnv()
+env.reset(seed=0)
+t0 = time.perf_counter()
+for k in range(int(sys.argv[3])):
+    if env.step(np.zeros(1, dtype=np.float32))[2:4] != (False, False):
+        env.reset(seed=k)
+out['env_steps_per_s'] = int(sys.argv[3]) / (time.perf_counter() - t0)
+print(json.dumps(out))
+"""
+
+
+def tree_rates(tree: Path, frames: int, steps: int, cache: Path) -> dict:
+    """:data:`RATE_SCRIPT` on ``tree`` in a fresh process, numba's cache in ``cache``."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    done = subprocess.run([sys.executable, "-c", RATE_SCRIPT, str(tree), str(frames), str(steps)], cwd=tree, env=env,
+                          check=True, capture_output=True, text=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def paired_rates(baseline: Path | None, frames: int, steps: int, runs: int) -> dict:
+    """Radar frames/s (standing and driving ego) and environment steps/s of this tree, each in a
+    fresh process, alternating with ``baseline`` (another checkout: the commit before a change)
+    run for run, with their medians and the median of the run-by-run ratios; and the first
+    frame's cost with an empty kernel cache (compiling) and a filled one (loading)."""
+    keys = ("standing", "driving", "env_steps_per_s")
+    mine, theirs = [], []
+    with tempfile.TemporaryDirectory() as cold, tempfile.TemporaryDirectory() as warm:
+        compiling = tree_rates(ROOT, 2, 1, Path(cold))
+        loading = tree_rates(ROOT, 2, 1, Path(cold))
+        for _ in range(runs):
+            mine.append(tree_rates(ROOT, frames, steps, Path(warm)))
+            if baseline is not None:
+                theirs.append(tree_rates(baseline, frames, steps, Path(warm)))
+    out = {
+        "radar_frames_per_s_standing": float(np.median([r["standing"] for r in mine])),
+        "radar_frames_per_s_driving": float(np.median([r["driving"] for r in mine])),
+        "env_steps_per_s_radar_only": float(np.median([r["env_steps_per_s"] for r in mine])),
+        "kernel_compile_s": compiling["first_frame_s"] - compiling["later_frame_s"],
+        "kernel_load_s": loading["first_frame_s"] - loading["later_frame_s"],
+        "runs": runs,
+    }
+    if theirs:
+        out["baseline"] = {
+            "tree": str(baseline),
+            "commit": git_commit(baseline),
+            **{k: float(np.median([r[k] for r in theirs])) for k in keys},
+            "ratio_median": {k: float(np.median([a[k] / b[k] for a, b in zip(mine, theirs)])) for k in keys},
+        }
+    return out
 
 
 def cluttered(base: SceneSpec, n: int, rng: np.random.Generator) -> SceneSpec:
@@ -301,6 +378,11 @@ def main() -> None:
     parser.add_argument("--complexity-frames", type=int, default=4, help="frames per cluttered scene")
     parser.add_argument("--threads", type=int, default=2, help="torch threads for the inference figures")
     parser.add_argument("--inference-frames", type=int, default=30, help="frames of the inference figures")
+    parser.add_argument("--baseline", type=Path, help="a checkout of the commit to compare with (git worktree add ...): "
+                        "its radar and environment rates run alternately with this tree's")
+    parser.add_argument("--rate-frames", type=int, default=100, help="frames per ego of the paired radar rates")
+    parser.add_argument("--env-steps", type=int, default=100, help="environment steps of the paired rates")
+    parser.add_argument("--rate-runs", type=int, default=3, help="fresh processes per tree of the paired rates")
     args = parser.parse_args()
 
     scene = load_scene(ROOT / "scenes" / "b1.toml")
@@ -309,6 +391,7 @@ def main() -> None:
     times = sim.frame_times()[: args.frames]
 
     figures = radar_figures(sim, times)
+    figures["paired"] = paired_rates(args.baseline, args.rate_frames, args.env_steps, args.rate_runs)
     figures["radar_profile_percent"] = radar_profile(sim, times[:20])
     figures.update(camera_figures(sim, times))
     figures.update(complexity_figures(scene.spec, args.boxes, args.orders, args.complexity_frames))
