@@ -23,22 +23,31 @@ reported ones, at their filtered velocity) gives a *warning* when it falls under
 the time the car needs to stop plus ``brake_margin`` until it is back above ``warning_ttc`` (or
 the car stands), and the driver drives otherwise.
 
-:func:`run_closed_loop` runs every policy over the same seeded scenarios at each ego speed and
-scores, per policy and speed: the collision rate (with its Wilson interval, and the exact
-McNemar p-value of the paired episodes against LOS-only); the mean impact speed of the
-collisions (the ego's speed at contact, km/h: the pedestrian crosses, so it is the relative speed
-along the ego's path); the Euro NCAP 2026 score of the impact speeds (:mod:`nlos.ncap`); the
-minimum true time to collision (ground
-truth against the true ego, capped at the horizon, 0 for a collision), averaged over episodes;
-the warning lead over LOS-only (the time of its first true warning minus the policy's, over the
-scenarios where both gave one; a true warning is one that is not false); false warnings per km (warning onsets with no pedestrian truly on a
-collision course, no finite true time to collision within the horizon, from ``false_window``
-seconds before to as long after); and, for ``nlos_aware``,
-frame-level and tracked NLOS recall and ID switches against the ground truth.
+:func:`run_closed_loop` runs every policy over the same seeded scenarios at each ego speed: the
+sampler's own, or conflict scenarios (:mod:`sim.conflict`) of the configured kinds in turn, run on
+past their open-loop end (``EnvConfig.conflict_run_on``) so that the ego can stop or hit, and
+conflict-free drives (a conflict scenario with its conflict pedestrian taken out). The policies of
+one scenario run together (:func:`run_paired`): they share the environment's steps and the
+perception while their actions are the same, and go on in forks from the step they first differ,
+each with exactly the episode it would have alone. It scores, per policy and speed, over the
+conflict scenarios: the collision rate (with its Wilson interval, and the exact McNemar p-value
+of the paired episodes against LOS-only); the mean impact speed of the collisions (the ego's
+speed at contact, km/h: the pedestrian crosses, so it is the relative speed along the ego's
+path) with its bootstrap interval; the Euro NCAP 2026 score of the impact speeds
+(:mod:`nlos.ncap`); the minimum true time to collision (ground truth against the true ego,
+capped at the horizon, 0 for a collision), averaged over episodes; the warning lead over
+LOS-only (the time of its first true warning minus the policy's, over the scenarios where both
+gave one; a true warning is one that is not false) with its bootstrap interval; over every
+drive, false warnings per km (warning onsets with no pedestrian truly on a collision course, no
+finite true time to collision within the horizon, from ``false_window`` seconds before to as
+long after); over the conflict-free drives, the brakings per km (all false) with their exact
+Poisson interval; and, for ``nlos_aware``, frame-level and tracked NLOS recall and ID switches
+against the ground truth.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import math
@@ -61,12 +70,14 @@ from sim.provenance import git_commit, versions
 from sim.route import Route, SpeedProfile, Trajectory
 from sim.sampler import SamplerConfig
 from sim.scenario import ScenarioSpec
-from sim.schema import ConfigError, Schema, spec, to_dict
+from sim.conflict import CONFLICT_KINDS, ConflictConfig
+from sim.schema import ConfigError, FieldError, Schema, spec, to_dict
 
 from .tables import Interval, jsonable, write_table
 from .data import Sample, accumulate, camera_rays, make_sample
 from . import ncap
-from .metrics import LocalizationScore, TrackScore, mcnemar_exact, supported, wilson_interval
+from .metrics import (LocalizationScore, TrackScore, mcnemar_exact, poisson_interval, ratio_interval, supported,
+                      wilson_interval)
 from .localizers import FrameInputs, Proposed, locate
 from .models import CAMERA_STRIDE
 from .tracer import SOURCE_DIRECT, Estimates, TracerConfig
@@ -74,12 +85,21 @@ from .tracking import Footprint, Tracker, TrackerConfig, time_to_collision
 from .train import TrainConfig, load_fusion_run
 
 __all__ = ["POLICIES", "ClosedLoopConfig", "Odometer", "OnlineLocalizer", "EpisodeResult", "TrackingScores", "run_episode",
-           "run_closed_loop"]
+           "run_paired", "run_closed_loop"]
 
 #: The policies, in the order of the tables.
 POLICIES = ("no_aeb", "los_only", "nlos_aware", "oracle", "physical_limit")
+#: The policies that perceive through the method's estimates (a trained run).
+TRACKED = ("los_only", "nlos_aware")
 #: The metrics of every policy and speed.
-METRICS = ("collision_rate", "impact_speed_kmh", "ncap_score", "min_ttc_s", "warning_lead_s", "false_warnings_per_km")
+METRICS = ("collision_rate", "impact_speed_kmh", "ncap_score", "min_ttc_s", "warning_lead_s", "false_warnings_per_km",
+           "false_brakings_per_km")
+#: The metrics given with an interval, and the summary key of it: Wilson for the collision rate,
+#: percentile bootstrap for the means, exact Poisson for the false brakings.
+INTERVALS = {"collision_rate": "collision_interval", "impact_speed_kmh": "impact_interval",
+             "warning_lead_s": "warning_lead_interval", "false_brakings_per_km": "false_brakings_interval"}
+#: The kind of a conflict-free drive.
+FREE = "free"
 
 
 @dataclass(frozen=True)
@@ -102,9 +122,24 @@ class ClosedLoopConfig(Schema):
     driver_gain: float = spec(2.0, gt=0.0, max=50.0)
     gate: float = spec(2.0, gt=0.0, max=50.0)
     min_points: int = spec(3, min=1, max=10_000)
+    conflicts: tuple[str, ...] = spec((), items=CONFLICT_KINDS,
+                                      doc="conflict kinds the scenarios of a speed take in turn (none: the sampler's own)")
+    conflict_free: int = spec(0, min=0, max=100_000,
+                              doc="drives per speed with the conflict pedestrian taken out (background pedestrians only)")
     tracker: TrackerConfig = spec(factory=TrackerConfig)
     tracer: TracerConfig = spec(factory=TracerConfig)
-    env: EnvConfig = spec(factory=lambda: EnvConfig(sampler=SamplerConfig(crossing_share=1.0)))
+    env: EnvConfig = spec(factory=lambda: EnvConfig(sampler=SamplerConfig(crossing_share=1.0), conflict_run_on=3.0))
+
+    def _check(self) -> None:
+        if self.conflict_free and not self.conflicts:
+            raise FieldError("conflict_free", "conflict-free drives take the conflict pedestrian out of conflict scenarios: "
+                             "give conflicts too")
+        for kind in self.conflicts:
+            for v in self.speeds_kmh:
+                try:
+                    ConflictConfig(kind=kind, ego_speed_kmh=v)
+                except FieldError as e:
+                    raise FieldError("speeds_kmh", f"{kind}: {e}") from None
 
 
 class Odometer:
@@ -145,6 +180,12 @@ class OnlineLocalizer:
         self.model, self.cfg, self.camera = model.eval(), cfg, camera
         self.method = Proposed(cfg.data.bev, tracer)
         self.frames: deque = deque(maxlen=cfg.data.history)
+
+    def fork(self) -> "OnlineLocalizer":
+        """A copy with the same frames so far that goes on independently (the model shared)."""
+        twin = copy.copy(self)
+        twin.frames = deque(self.frames, maxlen=self.frames.maxlen)
+        return twin
 
     def start(self, radar_mount: Mount) -> None:
         """A new stream, from a radar at ``radar_mount`` on the ego."""
@@ -191,7 +232,8 @@ class EpisodeResult:
     first true warning (s; None: none), the warning onsets that were false, the smallest true time to
     collision (s, capped at the horizon) and the wall time of the steps (s); what explains a
     collision: the pedestrian hit (-1: none), when the AEB first braked (s; None: never) and the
-    perceived and the true time to collision then (s)."""
+    perceived and the true time to collision then (s); how often it started braking; and the
+    scenario's conflict kind (``free``: a conflict-free drive, "" none)."""
 
     collided: bool
     impact_speed: float
@@ -205,6 +247,8 @@ class EpisodeResult:
     brake_onset: float | None = None
     brake_ttc: float | None = None
     brake_true_ttc: float | None = None
+    brakings: int = 0
+    kind: str = ""
 
 
 @dataclass
@@ -236,84 +280,163 @@ def _planned(route: Route, s: float, v: float) -> Trajectory:
     return Trajectory(route.tail(s), SpeedProfile.constant(max(v, 0.0)))
 
 
+class _Drive:
+    """One policy's side of an episode: its odometry, tracker, warnings and braking, from the
+    episode's first observation on. :meth:`action` decides a step's acceleration (m/s^2) from the
+    observation (and the localizer's estimates, for the tracked policies), :meth:`update` takes
+    the environment's answer, :meth:`result` the episode's record."""
+
+    def __init__(self, env: RadarEnv, policy: str, cfg: ClosedLoopConfig, obs: dict, info: dict,
+                 scores: TrackingScores | None):
+        self.policy, self.cfg, self.scores = policy, cfg, scores
+        scenario = env.scenario
+        self.kind = scenario.conflict.kind if scenario.conflict is not None else ""
+        ego = scenario.ego
+        self.seed = env._ep.seed
+        self.route = Route.from_waypoints(np.asarray(ego.waypoints), ego.corner_radius)
+        sampler = env.config.sampler
+        self.max_brake, self.yield_brake, self.accel_limit = env.config.max_brake, sampler.ego_yield_brake, sampler.ego_accel
+        self.dt = env.dt
+        cruise = float(ego.speed_knots[0][1])
+        self.limit_grid = np.linspace(0.0, self.route.total_length, max(2, int(self.route.total_length / 0.25) + 1))
+        self.limit = speed_limit(self.route, self.limit_grid, cruise=cruise, turn_limit=sampler.ego_turn_speed_kmh / 3.6,
+                                 lateral_accel=sampler.ego_lateral_accel, brake=sampler.ego_brake, accel=sampler.ego_accel)
+        self.footprint = Footprint(ego.length, ego.width, ego.length - ego.radar_mount[0])
+        self.radius = sampler.pedestrian_radius
+        # the odometry frame starts at the true start pose, as the recordings' odometry does
+        self.odo = Odometer(info["ego_pose"], obs["odometry"], ego.mount)
+        self.tracker = Tracker(cfg.tracker) if policy in TRACKED else None
+        self.warnings: list[bool] = []
+        self.true_ttc: list[float] = []
+        self.collided, self.impact, self.steps, self.wall, self.braking = False, 0.0, 0, 0.0, False
+        self.brakings = 0
+        self.hit, self.onset = -1, None  # onset: (time, perceived and true time to collision) of the first braking
+        self.detected = np.zeros(len(info["pedestrians"]["present"]), dtype=bool)  # by pedestrian, for physical_limit
+
+    def action(self, obs: dict, info: dict, est: Estimates | None) -> float:
+        """The acceleration (m/s^2) of this step."""
+        cfg = self.cfg
+        now = info["time"]
+        present = info["pedestrians"]["present"]
+        truth = info["pedestrians"]["position"][present]
+        truth_v = info["pedestrians"]["velocity"][present]
+        true_plan = _planned(self.route, info["route_s"], info["ego_speed"])
+        self.true_ttc.append(float(np.min(time_to_collision(true_plan, 0.0, truth, truth_v, self.footprint, self.radius,
+                                                            cfg.horizon), initial=math.inf)))
+        # what the policy perceives, world (odometry) frame
+        if self.policy == "oracle":
+            seen, seen_v = truth, truth_v
+        elif self.policy == "physical_limit":
+            self.detected |= supported(info["radar_instance"], is_pedestrian(info["radar_label"]), len(self.detected),
+                                       cfg.min_points)
+            known = self.detected[present]
+            seen, seen_v = truth[known], truth_v[known]
+        elif self.tracker is not None:
+            keep = est.source == SOURCE_DIRECT if self.policy == "los_only" else np.ones(len(est), dtype=bool)
+            pose = self.odo.radar_pose
+            tracks = self.tracker.step(now, pose, est.position[keep], est.source[keep])
+            shown = tracks.reported
+            seen, seen_v = tracks.position[shown], tracks.velocity[shown]
+            if self.scores is not None:
+                _score_step(self.scores, info, self.seed, est.position[keep], to_local(seen, pose[:2], pose[2]),
+                            tracks.ids[shown], cfg.min_points)
+        else:
+            seen, seen_v = np.zeros((0, 2)), np.zeros((0, 2))
+        ttc = float(np.min(time_to_collision(_planned(self.route, self.odo.distance, self.odo.speed), 0.0, seen, seen_v,
+                                             self.footprint, self.radius, cfg.horizon), initial=math.inf))
+        self.warnings.append(ttc < cfg.warning_ttc)
+        target = float(np.interp(self.odo.distance, self.limit_grid, self.limit))
+        accel = float(np.clip(cfg.driver_gain * (target - self.odo.speed), -self.yield_brake, self.accel_limit))
+        # braking starts when stopping takes all the time left, and holds (no bang-bang) until
+        # no perceived pedestrian is within the warning time any more
+        was = self.braking
+        self.braking = ttc < (cfg.warning_ttc if self.braking else self.odo.speed / self.max_brake + cfg.brake_margin)
+        self.brakings += self.braking and not was
+        if self.braking:
+            accel = -self.max_brake
+            self.onset = self.onset or (now, ttc, self.true_ttc[-1])
+        return accel
+
+    def update(self, obs: dict, info: dict, wall_s: float) -> None:
+        """The environment's answer to this step's action, which took ``wall_s`` seconds."""
+        self.odo.update(obs["odometry"], self.dt)
+        self.steps += 1
+        self.wall += wall_s
+        if info["collision"]:
+            self.collided, self.impact, self.hit = True, info["impact_speed"], int(info["collided_with"])
+
+    def result(self, info: dict) -> EpisodeResult:
+        """The episode's record, from its last step's ``info``."""
+        cfg = self.cfg
+        true_ttc = np.array(self.true_ttc)
+        first, false = _warnings(self.warnings, true_ttc, max(1, int(round(cfg.false_window / self.dt))), self.dt)
+        onset = tuple(float(v) for v in self.onset) if self.onset else (None, None, None)
+        return EpisodeResult(self.collided, float(self.impact), float(info["route_s"]), self.steps, first, false,
+                             0.0 if self.collided else float(min(true_ttc.min(initial=math.inf), cfg.horizon)), self.wall,
+                             self.hit, *onset, self.brakings, self.kind)
+
+
+def run_paired(env: RadarEnv, seed: int, policies: tuple[str, ...], cfg: ClosedLoopConfig,
+               localizer: OnlineLocalizer | None = None, scores: TrackingScores | None = None,
+               scenario: ScenarioSpec | None = None) -> dict[str, EpisodeResult]:
+    """Drive one episode (``env.reset(seed=seed)``, of ``scenario`` if given) with every policy
+    of ``policies`` at once: they share the environment's steps, and the tracked policies the
+    ``localizer``'s estimates, while their actions are the same, and go on in forks of the
+    environment (and the localizer) from the step their actions first differ. Each result is
+    what :func:`run_episode` gives for that policy alone, wall times aside (a shared step counts
+    in full for each policy that took it). ``scores`` scores ``nlos_aware``'s estimates and tracks."""
+    tracked = [p for p in policies if p in TRACKED]
+    if tracked and localizer is None:
+        raise ConfigError(f"the {' and '.join(tracked)} policies need a localizer (a trained run)")
+    obs, info = env.reset(seed=seed, options={"scenario": scenario} if scenario is not None else None)
+    if localizer is not None:
+        localizer.start(env.scenario.ego.mount)
+    drives = [_Drive(env, p, cfg, obs, info, scores if p == "nlos_aware" else None) for p in policies]
+    # a branch: an environment, its localizer (None: no tracked policy in it), the drives on it and
+    # the last observation and info
+    branches = [(env, localizer if tracked else None, drives, obs, info)]
+    results: dict[str, EpisodeResult] = {}
+    while branches:
+        following = []
+        for env_b, loc, mine, obs, info in branches:
+            t0 = time.perf_counter()
+            est = None
+            if loc is not None:
+                pose = next(d for d in mine if d.tracker is not None).odo.pose
+                est = loc(info["time"], obs["radar"][obs["radar_mask"] == 1], pose, obs.get("camera"))
+            accels = [np.float32(d.action(obs, info, est)) for d in mine]
+            shared = time.perf_counter() - t0
+            groups: dict = {}
+            for d, a in zip(mine, accels):
+                groups.setdefault(a.tobytes(), (a, []))[1].append(d)
+            # every group but the first goes on in a fork made before any step, and so does the first
+            # where it no longer needs the camera
+            forks = []
+            for n, (_, group) in enumerate(groups.values()):
+                sees = any(d.tracker is not None for d in group)
+                keep = n == 0 and (sees or not env_b.renders_camera)
+                forks.append((env_b if keep else env_b.fork(camera=sees),
+                              None if not sees or loc is None else loc if n == 0 else loc.fork()))
+            for (a, group), (env_g, loc_g) in zip(groups.values(), forks):
+                t0 = time.perf_counter()
+                obs_g, _, terminated, truncated, info_g = env_g.step(np.array([a], dtype=np.float32))
+                step_s = shared + time.perf_counter() - t0
+                for d in group:
+                    d.update(obs_g, info_g, step_s)
+                if terminated or truncated:
+                    results.update({d.policy: d.result(info_g) for d in group})
+                else:
+                    following.append((env_g, loc_g, group, obs_g, info_g))
+        branches = following
+    return {p: results[p] for p in policies}
+
+
 def run_episode(env: RadarEnv, seed: int, policy: str, cfg: ClosedLoopConfig, localizer: OnlineLocalizer | None = None,
                 scores: TrackingScores | None = None, scenario: ScenarioSpec | None = None) -> EpisodeResult:
     """Drive one episode (``env.reset(seed=seed)``, of ``scenario`` if given) with ``policy``;
     ``localizer`` for the tracked policies, whose estimates and tracks ``scores`` (if given)
     scores against the truth."""
-    obs, info = env.reset(seed=seed, options={"scenario": scenario} if scenario is not None else None)
-    scenario = env.scenario
-    ego = scenario.ego
-    route = Route.from_waypoints(np.asarray(ego.waypoints), ego.corner_radius)
-    sampler, env_cfg = env.config.sampler, env.config
-    cruise = float(ego.speed_knots[0][1])
-    limit_grid = np.linspace(0.0, route.total_length, max(2, int(route.total_length / 0.25) + 1))
-    limit = speed_limit(route, limit_grid, cruise=cruise, turn_limit=sampler.ego_turn_speed_kmh / 3.6,
-                        lateral_accel=sampler.ego_lateral_accel, brake=sampler.ego_brake, accel=sampler.ego_accel)
-    footprint = Footprint(ego.length, ego.width, ego.length - ego.radar_mount[0])
-    radius = sampler.pedestrian_radius
-    # the odometry frame starts at the true start pose, as the recordings' odometry does
-    odo = Odometer(info["ego_pose"], obs["odometry"], ego.mount)
-    tracker = Tracker(cfg.tracker) if policy in ("los_only", "nlos_aware") else None
-    if localizer is not None:
-        localizer.start(ego.mount)
-    warnings, true_ttc = [], []
-    collided, impact, steps, wall, braking = False, 0.0, 0, 0.0, False
-    hit, onset = -1, None  # onset: (time, perceived and true time to collision) of the first braking
-    detected = np.zeros(len(info["pedestrians"]["present"]), dtype=bool)  # by pedestrian, for physical_limit
-    while True:
-        t0 = time.perf_counter()
-        now = info["time"]
-        present = info["pedestrians"]["present"]
-        truth = info["pedestrians"]["position"][present]
-        truth_v = info["pedestrians"]["velocity"][present]
-        true_plan = _planned(route, info["route_s"], info["ego_speed"])
-        true_ttc.append(float(np.min(time_to_collision(true_plan, 0.0, truth, truth_v, footprint, radius, cfg.horizon),
-                                     initial=math.inf)))
-        # what the policy perceives, world (odometry) frame
-        if policy == "oracle":
-            seen, seen_v = truth, truth_v
-        elif policy == "physical_limit":
-            detected |= supported(info["radar_instance"], is_pedestrian(info["radar_label"]), len(detected), cfg.min_points)
-            known = detected[present]
-            seen, seen_v = truth[known], truth_v[known]
-        elif tracker is not None:
-            est = localizer(now, obs["radar"][obs["radar_mask"] == 1], odo.pose, obs.get("camera"))
-            keep = est.source == SOURCE_DIRECT if policy == "los_only" else np.ones(len(est), dtype=bool)
-            pose = odo.radar_pose
-            tracks = tracker.step(now, pose, est.position[keep], est.source[keep])
-            shown = tracks.reported
-            seen, seen_v = tracks.position[shown], tracks.velocity[shown]
-            if scores is not None:
-                _score_step(scores, info, seed, est.position[keep], to_local(seen, pose[:2], pose[2]), tracks.ids[shown],
-                            cfg.min_points)
-        else:
-            seen, seen_v = np.zeros((0, 2)), np.zeros((0, 2))
-        ttc = float(np.min(time_to_collision(_planned(route, odo.distance, odo.speed), 0.0, seen, seen_v, footprint, radius,
-                                             cfg.horizon), initial=math.inf))
-        warnings.append(ttc < cfg.warning_ttc)
-        target = float(np.interp(odo.distance, limit_grid, limit))
-        accel = cfg.driver_gain * (target - odo.speed)
-        accel = float(np.clip(accel, -sampler.ego_yield_brake, sampler.ego_accel))
-        # braking starts when stopping takes all the time left, and holds (no bang-bang) until
-        # no perceived pedestrian is within the warning time any more
-        braking = ttc < (cfg.warning_ttc if braking else odo.speed / env_cfg.max_brake + cfg.brake_margin)
-        if braking:
-            accel = -env_cfg.max_brake
-            onset = onset or (now, ttc, true_ttc[-1])
-        obs, _, terminated, truncated, info = env.step(np.array([accel], dtype=np.float32))
-        odo.update(obs["odometry"], env.dt)
-        steps += 1
-        wall += time.perf_counter() - t0
-        if info["collision"]:
-            collided, impact, hit = True, info["impact_speed"], int(info["collided_with"])
-        if terminated or truncated:
-            break
-    true_ttc = np.array(true_ttc)
-    first, false = _warnings(warnings, true_ttc, max(1, int(round(cfg.false_window / env.dt))), env.dt)
-    return EpisodeResult(collided, float(impact), float(info["route_s"]), steps, first, false,
-                         0.0 if collided else float(min(true_ttc.min(initial=math.inf), cfg.horizon)), wall, hit,
-                         *(float(v) for v in onset or ()))
+    return run_paired(env, seed, (policy,), cfg, localizer, scores if policy == "nlos_aware" else None, scenario)[policy]
 
 
 def _score_step(scores: TrackingScores, info: dict, seed: int, estimates: np.ndarray, tracks: np.ndarray,
@@ -341,12 +464,25 @@ def _warnings(warned: list[bool], true_ttc: np.ndarray, window: int, dt: float) 
     return (real[0] * dt if real else None), sum(false)
 
 
-def _env_config(base: EnvConfig, speed_kmh: float, camera: bool) -> EnvConfig:
-    """The environment of one speed: the sampler's ego cruises at exactly ``speed_kmh``."""
+def _env_config(base: EnvConfig, speed_kmh: float, camera: bool, kind: str | None = None) -> EnvConfig:
+    """The environment of one speed: the sampler's ego cruises at exactly ``speed_kmh``; with a
+    conflict ``kind``, the sampler draws that kind's scenarios at that speed."""
     v = float(speed_kmh)
     sampler = dataclasses.replace(base.sampler, ego_speed_mean_kmh=v, ego_speed_sd_kmh=0.0, ego_speed_min_kmh=v,
                                   ego_speed_max_kmh=v)
+    if kind is not None:
+        own = base.sampler.conflict
+        conflict = dataclasses.replace(own, kind=kind, ego_speed_kmh=v) if own is not None else ConflictConfig(kind=kind, ego_speed_kmh=v)
+        sampler = dataclasses.replace(sampler, conflict=conflict)
     return dataclasses.replace(base, sampler=sampler, use_camera=camera)
+
+
+def _conflict_free(scenario: ScenarioSpec) -> ScenarioSpec:
+    """The drive of a conflict scenario with its conflict pedestrian taken out: the background
+    pedestrians only (taking a pedestrian out cannot make the others collide with anything)."""
+    keep = [i for i in range(len(scenario.pedestrians)) if i != scenario.conflict.pedestrian]
+    return dataclasses.replace(scenario, pedestrians=tuple(scenario.pedestrians[i] for i in keep),
+                               kinds=tuple(scenario.kinds[i] for i in keep), conflict=None)
 
 
 def _seed(cfg: ClosedLoopConfig, speed_index: int, i: int) -> int:
@@ -354,39 +490,66 @@ def _seed(cfg: ClosedLoopConfig, speed_index: int, i: int) -> int:
     return int(np.random.SeedSequence([cfg.seed, speed_index, i]).generate_state(1)[0])
 
 
+def _episodes(cfg: ClosedLoopConfig) -> list[tuple[int, int, str | None, bool]]:
+    """Every episode of the evaluation: (speed index, scenario index, conflict kind or None,
+    conflict-free). The scenarios of a speed take the kinds in turn; the conflict-free drives
+    follow them, with scenario indices of their own."""
+    kinds = cfg.conflicts or (None,)
+    return [(j, i, kinds[i % len(kinds)], False) for j in range(len(cfg.speeds_kmh)) for i in range(cfg.scenarios)] + [
+        (j, cfg.scenarios + i, kinds[i % len(kinds)], True) for j in range(len(cfg.speeds_kmh)) for i in range(cfg.conflict_free)]
+
+
+def _mean_interval(values: list[float]) -> list[float]:
+    """The mean of ``values`` and its percentile bootstrap interval (NaN: none, or too few)."""
+    if not values:
+        return [float("nan")] * 3
+    return [float(np.mean(values)), *ratio_interval(np.asarray(values, dtype=float), np.ones(len(values)))]
+
+
 def _summaries(results: dict, cfg: ClosedLoopConfig) -> dict:
     """Per policy and metric, the value per speed (km/h); see the module docstring."""
     out: dict = {}
+    extra = ("collision_interval", "paired_p", "impact_interval", "warning_lead_interval", "false_brakings_interval",
+             "warning_lead_scenarios", "episodes", "collisions", "km", "free_drives", "free_km")
     for policy, by_speed in results.items():
-        out[policy] = {m: {} for m in (*METRICS, "collision_interval", "paired_p", "warning_lead_scenarios", "episodes", "km")}
-        for speed, eps in by_speed.items():
+        out[policy] = o = {m: {} for m in (*METRICS, *extra)}
+        for speed, every in by_speed.items():
             key = f"{speed:g}"
-            km = sum(e.distance for e in eps) / 1000.0
-            leads = [base.first_warning - e.first_warning for e, base in zip(eps, results.get("los_only", {}).get(speed, []))
-                     if e.first_warning is not None and base.first_warning is not None]
-            o = out[policy]
+            eps = [e for e in every if e.kind != FREE]
+            free = [e for e in every if e.kind == FREE]
+            base = [e for e in results.get("los_only", {}).get(speed, []) if e.kind != FREE]
+            km, free_km = sum(e.distance for e in every) / 1000.0, sum(e.distance for e in free) / 1000.0
+            leads = [b.first_warning - e.first_warning for e, b in zip(eps, base)
+                     if e.first_warning is not None and b.first_warning is not None]
             collided = np.array([e.collided for e in eps], dtype=bool)
             impact_kmh = np.where(collided, [e.impact_speed * 3.6 for e in eps], 0.0)
-            o["collision_rate"][key] = float(np.mean(collided))
+            o["collision_rate"][key] = float(np.mean(collided)) if len(eps) else float("nan")
             o["collision_interval"][key] = list(wilson_interval(int(collided.sum()), len(eps)))
-            o["paired_p"][key] = _paired_p(collided, results.get("los_only", {}).get(speed, []))
-            o["impact_speed_kmh"][key] = float(np.mean(impact_kmh[collided])) if collided.any() else float("nan")
+            o["paired_p"][key] = _paired_p(collided, base)
+            o["impact_speed_kmh"][key], *o["impact_interval"][key] = _mean_interval(impact_kmh[collided].tolist())
             o["ncap_score"][key] = ncap.score(speed, impact_kmh)
-            o["min_ttc_s"][key] = float(np.mean([e.min_ttc for e in eps]))
-            o["warning_lead_s"][key] = float(np.mean(leads)) if leads else float("nan")
+            o["min_ttc_s"][key] = float(np.mean([e.min_ttc for e in eps])) if eps else float("nan")
+            o["warning_lead_s"][key], *o["warning_lead_interval"][key] = _mean_interval(leads)
             o["warning_lead_scenarios"][key] = len(leads)
-            o["false_warnings_per_km"][key] = sum(e.false_warnings for e in eps) / km if km > 0 else float("nan")
+            o["false_warnings_per_km"][key] = sum(e.false_warnings for e in every) / km if km > 0 else float("nan")
+            brakings = sum(e.brakings for e in free)
+            o["false_brakings_per_km"][key] = brakings / free_km if free_km > 0 else float("nan")
+            o["false_brakings_interval"][key] = list(poisson_interval(brakings, free_km))
             o["episodes"][key] = len(eps)
+            o["collisions"][key] = int(collided.sum())
             o["km"][key] = km
+            o["free_drives"][key] = len(free)
+            o["free_km"][key] = free_km
     return out
 
 
 def _cell(summary: dict, metric: str, speed: float):
-    """One table cell: the collision rate with its interval, any other metric as it is."""
+    """One table cell: a metric with an interval as an :class:`Interval`, any other as it is."""
     key = f"{speed:g}"
-    if metric == "collision_rate":
-        return Interval(summary[metric][key], *summary["collision_interval"][key])
-    return summary[metric][key]
+    interval = INTERVALS.get(metric)
+    if interval is None:
+        return summary[metric][key]
+    return Interval(summary[metric][key], *summary[interval][key])
 
 
 def _paired_p(collided: np.ndarray, base: list[EpisodeResult]) -> float:
@@ -410,8 +573,8 @@ def _plot(out: Path, summary: dict, speeds: tuple[float, ...]) -> list[str]:
         fig, ax = plt.subplots(figsize=(5, 3.4))
         for policy, o in summary.items():
             values = np.array([o[metric][f"{v:g}"] for v in speeds], dtype=float)
-            if metric == "collision_rate":  # with the Wilson intervals
-                lo, hi = np.array([o["collision_interval"][f"{v:g}"] for v in speeds], dtype=float).T
+            if metric in INTERVALS:
+                lo, hi = np.array([o[INTERVALS[metric]][f"{v:g}"] for v in speeds], dtype=float).T
                 ax.errorbar(speeds, values, yerr=[values - lo, hi - values], marker="o", capsize=3, label=policy)
             else:
                 ax.plot(speeds, values, marker="o", label=policy)
@@ -436,27 +599,34 @@ def run_closed_loop(run: str | Path | None, out: str | Path | None, cfg: ClosedL
     figures: per policy and metric, a value per speed (km/h), plus ``tracking`` and ``steps_per_s``
     (closed-loop steps per second of each policy, perception included)."""
     git_commit()  # the code this run starts on is what its record names
-    needs_model = any(p in ("los_only", "nlos_aware") for p in cfg.policies)
+    needs_model = any(p in TRACKED for p in cfg.policies)
     if needs_model and run is None:
         raise ConfigError("the los_only and nlos_aware policies need a trained run (--run)")
     model, train_cfg, _ = load_fusion_run(run, "the closed loop") if needs_model else (None, None, None)
     camera = bool(needs_model and train_cfg.uses_camera)
-    results: dict = {p: {} for p in cfg.policies}
+    localizer = OnlineLocalizer(model, train_cfg, cfg.tracer, cfg.env.camera if camera else None) if needs_model else None
+    results: dict = {p: {v: [] for v in cfg.speeds_kmh} for p in cfg.policies}
     wall: dict = {p: [0.0, 0] for p in cfg.policies}
-    jobs = [(j, v, p) for j, v in enumerate(cfg.speeds_kmh) for p in cfg.policies]
+    envs: dict = {}
     scores = TrackingScores(cfg.gate)
-    for j, speed, policy in progress(jobs, total=len(jobs), desc="closed loop"):
-        tracked = policy in ("los_only", "nlos_aware")
-        env = RadarEnv(scenes, families, config=_env_config(cfg.env, speed, camera and tracked))
-        localizer = OnlineLocalizer(model, train_cfg, cfg.tracer, env.config.camera if camera else None) if tracked else None
-        eps = [run_episode(env, _seed(cfg, j, i), policy, cfg, localizer, scores if policy == "nlos_aware" else None)
-               for i in range(cfg.scenarios)]
-        results[policy][speed] = eps
-        wall[policy][0] += sum(e.wall_s for e in eps)
-        wall[policy][1] += sum(e.steps for e in eps)
+    episodes = _episodes(cfg)
+    start = time.perf_counter()
+    for j, i, kind, free in progress(episodes, total=len(episodes), desc="closed loop"):
+        speed = cfg.speeds_kmh[j]
+        if (j, kind) not in envs:
+            envs[j, kind] = RadarEnv(scenes, families, config=_env_config(cfg.env, speed, camera, kind))
+        env, seed = envs[j, kind], _seed(cfg, j, i)
+        scenario = _conflict_free(env.scenario_for(seed)) if free else None
+        paired = run_paired(env, seed, cfg.policies, cfg, localizer, scores, scenario)
+        for p, e in paired.items():
+            results[p][speed].append(dataclasses.replace(e, kind=FREE) if free else e)
+            wall[p][0] += e.wall_s
+            wall[p][1] += e.steps
+    elapsed = time.perf_counter() - start
     summary = _summaries(results, cfg)
     figures = {**summary, "tracking": scores.result() if "nlos_aware" in cfg.policies else {},
-               "steps_per_s": {p: (n / s if s > 0 else float("nan")) for p, (s, n) in wall.items()}}
+               "steps_per_s": {p: (n / s if s > 0 else float("nan")) for p, (s, n) in wall.items()},
+               "paired_policy_steps_per_s": sum(n for _, n in wall.values()) / elapsed if elapsed > 0 else float("nan")}
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)

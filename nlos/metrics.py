@@ -130,6 +130,18 @@ def wilson_interval(successes: int, trials: int, level: float = 0.95) -> tuple[f
     return float(ci.low), float(ci.high)
 
 
+def poisson_interval(count: int, exposure: float, level: float = 0.95) -> tuple[float, float]:
+    """Exact (Garwood) interval of a rate ``count / exposure`` of Poisson events (per unit of
+    exposure: per km driven, say); NaN without exposure. Zero events still bound the rate above."""
+    from scipy.stats import chi2
+
+    if exposure <= 0:
+        return float("nan"), float("nan")
+    a = 1 - level
+    lo = 0.0 if count == 0 else chi2.ppf(a / 2, 2 * count) / 2
+    return float(lo / exposure), float(chi2.ppf(1 - a / 2, 2 * count + 2) / 2 / exposure)
+
+
 def mcnemar_exact(only_first: int, only_second: int) -> float:
     """Two-sided exact McNemar p-value of paired binary outcomes from their discordant pairs: the
     pairs where only the first policy had the event and where only the second had it (1 with none)."""

@@ -41,9 +41,10 @@ The core is pure functions (:func:`advance`, :func:`odometry_reading`, :func:`st
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -99,6 +100,8 @@ class EnvConfig(Schema):
     reward: RewardConfig = spec(factory=RewardConfig)
     render_size: int = spec(400, min=16, max=4096)
     render_extent: float = spec(40.0, gt=1.0, max=500.0)
+    conflict_run_on: float = spec(0.0, min=0.0, max=60.0, unit="s",
+                                  doc="how long a conflict scenario runs on past its open-loop end, just before the touch")
 
     def _check(self) -> None:
         if self.sampler.pedestrians is not None and self.sampler.pedestrians > self.max_pedestrians:
@@ -310,6 +313,18 @@ class RadarEnv(gym.Env):
         it is its own route (``scenario.ego``); the pedestrians in it are ground truth."""
         return None if self._ep is None else self._ep.scenario
 
+    def scenario_for(self, seed: int) -> ScenarioSpec:
+        """The scenario ``reset(seed=seed)`` plays (without an ``options`` scenario)."""
+        rng, _ = gym.utils.seeding.np_random(seed)
+        return self._played(self._sample(int(rng.integers(0, 2**63 - 1))))
+
+    def _played(self, scenario: ScenarioSpec) -> ScenarioSpec:
+        """A drawn scenario as an episode plays it: a conflict's open-loop scenario ends just
+        before the bodies touch, and a closed loop needs the time to stop, or to hit."""
+        if scenario.conflict is None or self.config.conflict_run_on == 0:
+            return scenario
+        return replace(scenario, duration=scenario.duration + self.config.conflict_run_on)
+
     def _sample(self, seed: int) -> ScenarioSpec:
         from .generate import GenerationConfig, sample_planned
 
@@ -320,7 +335,7 @@ class RadarEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         episode_seed = int(self.np_random.integers(0, 2**63 - 1))
-        scenario = (options or {}).get("scenario") or self._sample(episode_seed)
+        scenario = (options or {}).get("scenario") or self._played(self._sample(episode_seed))
         if len(scenario.pedestrians) > self.config.max_pedestrians:
             raise ValueError(f"the scenario has {len(scenario.pedestrians)} pedestrians, more than max_pedestrians "
                              f"({self.config.max_pedestrians})")
@@ -343,6 +358,23 @@ class RadarEnv(gym.Env):
         self._frame = sim.frame(0.0, np.random.default_rng([episode_seed, 1, 0]), ego_now)
         obs = self._observe(ego_now)
         return obs, self._info(ego_now, accel=0.0, collided_with=-1, impact=0.0, passed=False)
+
+    @property
+    def renders_camera(self) -> bool:
+        """Whether the episode's observations hold camera images."""
+        return self._ep is not None and self._ep.camera is not None
+
+    def fork(self, camera: bool = True) -> "RadarEnv":
+        """A copy of this environment in its current state that steps on independently (the
+        simulator, and what it keeps between frames, shared): what one episode's policies share
+        until their actions first differ. ``camera=False``: the copy stops rendering the camera."""
+        if self._ep is None:
+            raise RuntimeError("call reset() before fork()")
+        twin = copy.copy(self)
+        twin._ep = copy.copy(self._ep)
+        if not camera:
+            twin._ep.camera = None
+        return twin
 
     def _ego(self) -> Ego:
         """The ego driving the scenario's route at the speeds integrated so far."""

@@ -110,6 +110,8 @@ def _closedloop_arguments(p: argparse.ArgumentParser) -> None:
     config_flag(p, ClosedLoopConfig, "scenarios")
     config_flag(p, ClosedLoopConfig, "policies")
     config_flag(p, ClosedLoopConfig, "seed")
+    config_flag(p, ClosedLoopConfig, "conflicts", metavar="KIND")
+    config_flag(p, ClosedLoopConfig, "conflict_free", metavar="N")
     p.add_argument("--config", type=existing_file, help="closed-loop configuration (TOML: ClosedLoopConfig fields: warning_ttc, "
                                                         "brake_margin, [tracker], [tracer], [env], ...)")
     p.add_argument("--out", type=new_or_directory, default=Path("closedloop"), help="output directory (default: closedloop/)")
@@ -126,7 +128,7 @@ def closedloop(args: argparse.Namespace) -> int:
     cfg = dataclasses.replace(load_over(ClosedLoopConfig, ClosedLoopConfig(), args.config), **config_values(args, ClosedLoopConfig))
     cfg = dataclasses.replace(cfg, env=with_radar(cfg.env, args.radar))
     result = run_closed_loop(args.run, args.out, cfg, scenes=args.scenes, families=tuple(args.family or ()),
-                             progress=_progress("", unit="policy x speed"))
+                             progress=_progress("", unit="episode"))
     print((Path(args.out) / "closed_loop.md").read_text())
     print(f"wrote {args.out}/closed_loop.csv, .json, _run.json and {len(result['figures'])} figures")
     return 0
@@ -137,5 +139,6 @@ COMMANDS = {
     "bench": ("the paper's whole evaluation: data, training, baselines, tracer, tables", _bench_arguments, bench),
     "sweep": ("score a trained run across one parameter: the same seeded scenarios at every value", _sweep_arguments, sweep),
     "closedloop": ("collision warning and AEB in the gymnasium environment: LOS-only, NLOS-aware and oracle braking over "
-                   "the same seeded scenarios, against ego speed", _closedloop_arguments, closedloop),
+                   "the same seeded scenarios (conflict kinds and conflict-free drives), against ego speed",
+                   _closedloop_arguments, closedloop),
 }

@@ -3,6 +3,7 @@ geometry, and the closedloop command."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import math
@@ -171,3 +172,89 @@ def test_the_physical_limit_knows_a_pedestrian_only_once_the_radar_has_detected_
     blind = run_episode(env, 0, "physical_limit", dataclasses.replace(cfg, min_points=10_000), scenario=_crossing())
     alone = run_episode(env, 0, "no_aeb", cfg, scenario=_crossing())
     assert blind.collided and blind.brake_onset is None and blind.steps == alone.steps
+
+
+class _Phantom:
+    """A stand-in localizer: in ``frames`` frames from its ``after``-th of a stream on, one
+    mirrored estimate of a pedestrian standing at ``world`` (2,) on the ego's path (what only the
+    NLOS-aware policy believes, so it stops short of it and creeps until it vanishes). It counts
+    its frames, so a localizer shared between two branches instead of forked would see each
+    frame twice."""
+
+    def __init__(self, after: int, frames: int, world: tuple[float, float]):
+        self.after, self.frames, self.world = after, frames, np.array([world])
+
+    def start(self, radar_mount) -> None:
+        self.n, self.mount = 0, radar_mount
+
+    def fork(self) -> "_Phantom":
+        return copy.copy(self)
+
+    def __call__(self, t, points, ego_pose, image):
+        from nlos.tracer import SOURCE_MIRRORED, Estimates
+        from sim.geometry import to_local
+
+        self.n += 1
+        if not self.after <= self.n < self.after + self.frames:
+            return Estimates.empty()
+        radar = sensor_poses(np.array([ego_pose]), self.mount)[0]
+        one = to_local(self.world, radar[:2], radar[2])
+        return Estimates(one, np.array([SOURCE_MIRRORED]), one, np.full((1, 2), np.nan), np.full((1, 2), np.nan), np.array([5]))
+
+
+def test_the_paired_runner_shares_the_prefix_and_gives_every_policy_its_own_run():
+    from nlos.closedloop import POLICIES, run_paired
+
+    loop = ClosedLoopConfig()
+    env = RadarEnv(config=EnvConfig(simulation=FAST))
+    steps = {"n": 0}
+    original = RadarEnv.step
+
+    def counted(self, action):
+        steps["n"] += 1
+        return original(self, action)
+
+    RadarEnv.step = counted
+    try:
+        together = run_paired(env, 0, POLICIES, loop, _Phantom(3, 20, (-16.0, 0.0)), scenario=_crossing())
+        shared = steps["n"]
+        alone = {p: run_episode(env, 0, p, loop, _Phantom(3, 20, (-16.0, 0.0)), scenario=_crossing()) for p in POLICIES}
+    finally:
+        RadarEnv.step = original
+    separate = steps["n"] - shared
+    for p in POLICIES:
+        mine, theirs = dataclasses.asdict(together[p]), dataclasses.asdict(alone[p])
+        mine.pop("wall_s"), theirs.pop("wall_s")
+        assert mine == theirs, p
+    # three ways: the driver alone and LOS-only (which ignores the phantom) collide; NLOS-aware
+    # brakes for the phantom before the oracle and the physical limit brake for the pedestrian (0.9 s)
+    assert together["no_aeb"].collided and together["los_only"].collided and together["los_only"].brake_onset is None
+    assert together["oracle"].brake_onset == pytest.approx(0.9)
+    assert together["nlos_aware"].brake_onset is not None and together["nlos_aware"].brake_onset < 0.9
+    # the steps before the first braking are taken once, not five times
+    assert shared < separate - 4 * 5
+
+
+def test_closedloop_on_conflict_scenarios_with_conflict_free_drives(tmp_path):
+    config = tmp_path / "closedloop.toml"
+    config.write_text("[env.simulation]\nmax_order = 2\npatch_spacing = 0.5\npoints_per_part = 2\n")
+    out = tmp_path / "out"
+    assert main(["closedloop", "--policies", "no_aeb", "oracle", "--speeds", "30", "--scenarios", "2", "--conflicts", "cpnco",
+                 "corner", "--conflict-free", "1", "--family", "t_junction", "--config", str(config), "--out", str(out)]) == 0
+    record = json.loads((out / "closed_loop_run.json").read_text())
+    for policy in ("no_aeb", "oracle"):
+        eps = record["episodes"][policy]["30"]
+        # the scenarios take the kinds in turn, then the drive with the conflict pedestrian taken out
+        assert [e["kind"] for e in eps] == ["cpnco", "corner", "free"]
+        assert record[policy]["episodes"]["30"] == 2 and record[policy]["free_drives"]["30"] == 1
+        assert record[policy]["free_km"]["30"] > 0.02  # it drives on through the junction
+        lo, hi = record[policy]["false_brakings_interval"]["30"]
+        assert lo <= record[policy]["false_brakings_per_km"]["30"] <= hi and hi > 0
+    # the driver alone holds its speed into every conflict (the run-on lets the bodies touch); the
+    # oracle sees the pedestrian through the walls and stops
+    no_aeb, oracle = record["episodes"]["no_aeb"]["30"], record["episodes"]["oracle"]["30"]
+    assert all(e["collided"] and e["impact_speed"] * 3.6 > 25 for e in no_aeb[:2])
+    assert not any(e["collided"] for e in oracle) and all(e["brakings"] >= 1 for e in oracle[:2])
+    assert record["no_aeb"]["collision_rate"]["30"] == 1.0 and record["oracle"]["collision_rate"]["30"] == 0.0
+    # conflict-free drives are conflict scenarios with the conflict taken out: they need kinds
+    assert main(["closedloop", "--policies", "no_aeb", "--speeds", "30", "--conflict-free", "1", "--out", str(tmp_path / "x")]) == 2

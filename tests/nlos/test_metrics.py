@@ -181,3 +181,15 @@ def test_the_exact_mcnemar_test_on_a_worked_example():
     assert mcnemar_exact(9, 1) == pytest.approx(22 / 1024)
     assert mcnemar_exact(5, 5) == pytest.approx(1.0)
     assert mcnemar_exact(0, 0) == 1.0
+
+
+def test_the_poisson_interval_holds_the_tabulated_exact_limits():
+    from nlos.metrics import poisson_interval
+
+    # Garwood's exact 95 % limits of a count: 0 -> [0, 3.689], 1 -> [0.0253, 5.572], 10 -> [4.795, 18.39]
+    for count, (lo, hi) in [(0, (0.0, 3.6889)), (1, (0.02532, 5.5716)), (10, (4.7954, 18.390))]:
+        got = poisson_interval(count, 1.0)
+        assert got[0] == pytest.approx(lo, abs=2e-4) and got[1] == pytest.approx(hi, abs=2e-3)
+    # per 100 km: no false braking in 250 km bounds the rate at 1.48 per 100 km
+    assert 100 * poisson_interval(0, 250.0)[1] == pytest.approx(3.6889 / 2.5, abs=1e-3)
+    assert all(math.isnan(v) for v in poisson_interval(3, 0.0))

@@ -67,7 +67,7 @@ def _flag_dests(command: str) -> dict[str, str]:
 
 @pytest.mark.parametrize(("command", "flags"), [
     ("sweep", {"--scenarios", "--min-nlos-frames", "--max-scenarios", "--grow-on", "--seed", "--workers", "--conflict"}),
-    ("closedloop", {"--speeds", "--scenarios", "--policies", "--seed"}),
+    ("closedloop", {"--speeds", "--scenarios", "--policies", "--seed", "--conflicts", "--conflict-free"}),
     ("generate", {"--conflict", "--ego-speed"}),
     ("train", {"--init", "--freeze", "--init-lr-scale"}),
 ])
