@@ -20,8 +20,12 @@ the radar pose; the planned trajectory is the rest of the route at the current s
 collision (:func:`nlos.tracking.time_to_collision`) of every perceived pedestrian (a track: the
 reported ones, at their filtered velocity) gives a *warning* when it falls under
 ``warning_ttc``; the AEB brakes at the environment's full deceleration from when it falls under
-the time the car needs to stop plus ``brake_margin`` until it is back above ``warning_ttc`` (or
-the car stands), and the driver drives otherwise.
+the time the car needs to stop plus ``brake_margin``, holds the brake to a standstill (the time to
+collision at a falling speed grows, and releasing on it would drive back into the pedestrian), and
+releases it once the time to collision of the way ahead at the speed the driver would take is back
+above ``warning_ttc``; the driver drives otherwise. On a conflict scenario the driver holds the
+scenario's set speed, as the protocol's ego does (no slowing for turns or the route's end), so
+that the encounters happen at the nominal speed, and so on the conflict-free drives made of them.
 
 :func:`run_closed_loop` runs every policy over the same seeded scenarios at each ego speed: the
 sampler's own, or conflict scenarios (:mod:`sim.conflict`) of the configured kinds in turn, run on
@@ -40,8 +44,9 @@ LOS-only (the time of its first true warning minus the policy's, over the scenar
 gave one; a true warning is one that is not false) with its bootstrap interval; over every
 drive, false warnings per km (warning onsets with no pedestrian truly on a collision course, no
 finite true time to collision within the horizon, from ``false_window`` seconds before to as
-long after); over the conflict-free drives, the brakings per km (all false) with their exact
-Poisson interval; and, for ``nlos_aware``, frame-level and tracked NLOS recall and ID switches
+long after); over the conflict-free drives, the false brakings per km (braking events with no
+pedestrian truly on a collision course; onsets within ``false_window`` of the last braking
+continue an event, so the events are close to independent) with their exact Poisson interval; and, for ``nlos_aware``, frame-level and tracked NLOS recall and ID switches
 against the ground truth.
 """
 
@@ -98,6 +103,8 @@ METRICS = ("collision_rate", "impact_speed_kmh", "ncap_score", "min_ttc_s", "war
 #: percentile bootstrap for the means, exact Poisson for the false brakings.
 INTERVALS = {"collision_rate": "collision_interval", "impact_speed_kmh": "impact_interval",
              "warning_lead_s": "warning_lead_interval", "false_brakings_per_km": "false_brakings_interval"}
+#: The speed (m/s, odometry) under which the car counts as standing.
+STOPPED = 0.05
 #: The kind of a conflict-free drive.
 FREE = "free"
 
@@ -232,8 +239,10 @@ class EpisodeResult:
     first true warning (s; None: none), the warning onsets that were false, the smallest true time to
     collision (s, capped at the horizon) and the wall time of the steps (s); what explains a
     collision: the pedestrian hit (-1: none), when the AEB first braked (s; None: never) and the
-    perceived and the true time to collision then (s); how often it started braking; and the
-    scenario's conflict kind (``free``: a conflict-free drive, "" none)."""
+    perceived and the true time to collision then (s); its braking events (onsets within
+    ``false_window`` of the last braking continue it) and how many of them were false (no
+    pedestrian on a collision course around the onset); and the scenario's conflict kind
+    (``free``: a conflict-free drive, "" none)."""
 
     collided: bool
     impact_speed: float
@@ -248,6 +257,7 @@ class EpisodeResult:
     brake_ttc: float | None = None
     brake_true_ttc: float | None = None
     brakings: int = 0
+    false_brakings: int = 0
     kind: str = ""
 
 
@@ -287,7 +297,7 @@ class _Drive:
     the environment's answer, :meth:`result` the episode's record."""
 
     def __init__(self, env: RadarEnv, policy: str, cfg: ClosedLoopConfig, obs: dict, info: dict,
-                 scores: TrackingScores | None):
+                 scores: TrackingScores | None, hold_speed: bool):
         self.policy, self.cfg, self.scores = policy, cfg, scores
         scenario = env.scenario
         self.kind = scenario.conflict.kind if scenario.conflict is not None else ""
@@ -299,8 +309,11 @@ class _Drive:
         self.dt = env.dt
         cruise = float(ego.speed_knots[0][1])
         self.limit_grid = np.linspace(0.0, self.route.total_length, max(2, int(self.route.total_length / 0.25) + 1))
-        self.limit = speed_limit(self.route, self.limit_grid, cruise=cruise, turn_limit=sampler.ego_turn_speed_kmh / 3.6,
-                                 lateral_accel=sampler.ego_lateral_accel, brake=sampler.ego_brake, accel=sampler.ego_accel)
+        if hold_speed:
+            self.limit = np.full(len(self.limit_grid), cruise)
+        else:
+            self.limit = speed_limit(self.route, self.limit_grid, cruise=cruise, turn_limit=sampler.ego_turn_speed_kmh / 3.6,
+                                     lateral_accel=sampler.ego_lateral_accel, brake=sampler.ego_brake, accel=sampler.ego_accel)
         self.footprint = Footprint(ego.length, ego.width, ego.length - ego.radar_mount[0])
         self.radius = sampler.pedestrian_radius
         # the odometry frame starts at the true start pose, as the recordings' odometry does
@@ -309,7 +322,7 @@ class _Drive:
         self.warnings: list[bool] = []
         self.true_ttc: list[float] = []
         self.collided, self.impact, self.steps, self.wall, self.braking = False, 0.0, 0, 0.0, False
-        self.brakings = 0
+        self.braked: list[bool] = []
         self.hit, self.onset = -1, None  # onset: (time, perceived and true time to collision) of the first braking
         self.detected = np.zeros(len(info["pedestrians"]["present"]), dtype=bool)  # by pedestrian, for physical_limit
 
@@ -347,11 +360,16 @@ class _Drive:
         self.warnings.append(ttc < cfg.warning_ttc)
         target = float(np.interp(self.odo.distance, self.limit_grid, self.limit))
         accel = float(np.clip(cfg.driver_gain * (target - self.odo.speed), -self.yield_brake, self.accel_limit))
-        # braking starts when stopping takes all the time left, and holds (no bang-bang) until
-        # no perceived pedestrian is within the warning time any more
-        was = self.braking
-        self.braking = ttc < (cfg.warning_ttc if self.braking else self.odo.speed / self.max_brake + cfg.brake_margin)
-        self.brakings += self.braking and not was
+        if not self.braking:
+            # braking starts when stopping takes all the time left
+            self.braking = ttc < self.odo.speed / self.max_brake + cfg.brake_margin
+        elif self.odo.speed <= STOPPED:
+            # standing: the brake holds while the way ahead, at the speed the driver would take, is
+            # not clear for the warning time
+            go = _planned(self.route, self.odo.distance, max(target, STOPPED))
+            self.braking = float(np.min(time_to_collision(go, 0.0, seen, seen_v, self.footprint, self.radius, cfg.horizon),
+                                        initial=math.inf)) < cfg.warning_ttc
+        self.braked.append(self.braking)
         if self.braking:
             accel = -self.max_brake
             self.onset = self.onset or (now, ttc, self.true_ttc[-1])
@@ -369,29 +387,34 @@ class _Drive:
         """The episode's record, from its last step's ``info``."""
         cfg = self.cfg
         true_ttc = np.array(self.true_ttc)
-        first, false = _warnings(self.warnings, true_ttc, max(1, int(round(cfg.false_window / self.dt))), self.dt)
+        window = max(1, int(round(cfg.false_window / self.dt)))
+        first, _, false = _onsets(self.warnings, true_ttc, window, self.dt)
+        _, brakings, false_brakings = _onsets(self.braked, true_ttc, window, self.dt, gap=window)
         onset = tuple(float(v) for v in self.onset) if self.onset else (None, None, None)
         return EpisodeResult(self.collided, float(self.impact), float(info["route_s"]), self.steps, first, false,
                              0.0 if self.collided else float(min(true_ttc.min(initial=math.inf), cfg.horizon)), self.wall,
-                             self.hit, *onset, self.brakings, self.kind)
+                             self.hit, *onset, brakings, false_brakings, self.kind)
 
 
 def run_paired(env: RadarEnv, seed: int, policies: tuple[str, ...], cfg: ClosedLoopConfig,
                localizer: OnlineLocalizer | None = None, scores: TrackingScores | None = None,
-               scenario: ScenarioSpec | None = None) -> dict[str, EpisodeResult]:
+               scenario: ScenarioSpec | None = None, hold_speed: bool | None = None) -> dict[str, EpisodeResult]:
     """Drive one episode (``env.reset(seed=seed)``, of ``scenario`` if given) with every policy
     of ``policies`` at once: they share the environment's steps, and the tracked policies the
     ``localizer``'s estimates, while their actions are the same, and go on in forks of the
     environment (and the localizer) from the step their actions first differ. Each result is
     what :func:`run_episode` gives for that policy alone, wall times aside (a shared step counts
-    in full for each policy that took it). ``scores`` scores ``nlos_aware``'s estimates and tracks."""
+    in full for each policy that took it). ``scores`` scores ``nlos_aware``'s estimates and tracks.
+    ``hold_speed``: the driver holds the scenario's set speed instead of slowing for turns and the
+    route's end (None: on conflict scenarios, as the protocol's ego does)."""
     tracked = [p for p in policies if p in TRACKED]
     if tracked and localizer is None:
         raise ConfigError(f"the {' and '.join(tracked)} policies need a localizer (a trained run)")
     obs, info = env.reset(seed=seed, options={"scenario": scenario} if scenario is not None else None)
     if localizer is not None:
         localizer.start(env.scenario.ego.mount)
-    drives = [_Drive(env, p, cfg, obs, info, scores if p == "nlos_aware" else None) for p in policies]
+    hold = env.scenario.conflict is not None if hold_speed is None else hold_speed
+    drives = [_Drive(env, p, cfg, obs, info, scores if p == "nlos_aware" else None, hold) for p in policies]
     # a branch: an environment, its localizer (None: no tracked policy in it), the drives on it and
     # the last observation and info
     branches = [(env, localizer if tracked else None, drives, obs, info)]
@@ -455,13 +478,17 @@ def _score_step(scores: TrackingScores, info: dict, seed: int, estimates: np.nda
     scores.identity.add([(seed, int(k)) for k in track_ids], tracks, local_truth, observed, ids)
 
 
-def _warnings(warned: list[bool], true_ttc: np.ndarray, window: int, dt: float) -> tuple[float | None, int]:
-    """The time of the first real warning (s; None: none) and how many were false: a warning's
-    onset is false when no pedestrian was on a collision course within ``window`` steps of it."""
-    onsets = [k for k in range(len(warned)) if warned[k] and (k == 0 or not warned[k - 1])]
+def _onsets(active: list[bool], true_ttc: np.ndarray, window: int, dt: float, gap: int = 0) -> tuple[float | None, int, int]:
+    """The events of a per-step flag (warning, braking): the time of the first real onset (s;
+    None: none), how many onsets there were and how many were false. An onset is false when no
+    pedestrian was on a collision course within ``window`` steps of it; one that comes within
+    ``gap`` steps of the flag's last step continues that event (a car that stops short of what it
+    brakes for and creeps on brakes again and again for the same thing)."""
+    on = np.flatnonzero(np.asarray(active, dtype=bool))
+    onsets = [int(k) for i, k in enumerate(on) if i == 0 or k - on[i - 1] > gap + 1]
     false = [bool(np.all(np.isinf(true_ttc[max(0, k - window):k + window + 1]))) for k in onsets]
     real = [k for k, f in zip(onsets, false) if not f]
-    return (real[0] * dt if real else None), sum(false)
+    return (real[0] * dt if real else None), len(onsets), sum(false)
 
 
 def _env_config(base: EnvConfig, speed_kmh: float, camera: bool, kind: str | None = None) -> EnvConfig:
@@ -532,9 +559,9 @@ def _summaries(results: dict, cfg: ClosedLoopConfig) -> dict:
             o["warning_lead_s"][key], *o["warning_lead_interval"][key] = _mean_interval(leads)
             o["warning_lead_scenarios"][key] = len(leads)
             o["false_warnings_per_km"][key] = sum(e.false_warnings for e in every) / km if km > 0 else float("nan")
-            brakings = sum(e.brakings for e in free)
-            o["false_brakings_per_km"][key] = brakings / free_km if free_km > 0 else float("nan")
-            o["false_brakings_interval"][key] = list(poisson_interval(brakings, free_km))
+            false = sum(e.false_brakings for e in free)
+            o["false_brakings_per_km"][key] = false / free_km if free_km > 0 else float("nan")
+            o["false_brakings_interval"][key] = list(poisson_interval(false, free_km))
             o["episodes"][key] = len(eps)
             o["collisions"][key] = int(collided.sum())
             o["km"][key] = km
@@ -617,7 +644,8 @@ def run_closed_loop(run: str | Path | None, out: str | Path | None, cfg: ClosedL
             envs[j, kind] = RadarEnv(scenes, families, config=_env_config(cfg.env, speed, camera, kind))
         env, seed = envs[j, kind], _seed(cfg, j, i)
         scenario = _conflict_free(env.scenario_for(seed)) if free else None
-        paired = run_paired(env, seed, cfg.policies, cfg, localizer, scores, scenario)
+        # a conflict-free drive is driven as the conflict scenario it comes from
+        paired = run_paired(env, seed, cfg.policies, cfg, localizer, scores, scenario, hold_speed=kind is not None)
         for p, e in paired.items():
             results[p][speed].append(dataclasses.replace(e, kind=FREE) if free else e)
             wall[p][0] += e.wall_s

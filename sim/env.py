@@ -366,12 +366,15 @@ class RadarEnv(gym.Env):
 
     def fork(self, camera: bool = True) -> "RadarEnv":
         """A copy of this environment in its current state that steps on independently (the
-        simulator, and what it keeps between frames, shared): what one episode's policies share
-        until their actions first differ. ``camera=False``: the copy stops rendering the camera."""
+        scene and its Embree scenes shared, what the simulator reuses between frames its own):
+        what one episode's policies share until their actions first differ. ``camera=False``: the
+        copy stops rendering the camera."""
         if self._ep is None:
             raise RuntimeError("call reset() before fork()")
         twin = copy.copy(self)
         twin._ep = copy.copy(self._ep)
+        # each copy keeps its own frame-to-frame reuse: one that stands still while the other drives
+        twin._ep.sim = self._ep.sim.fork()
         if not camera:
             twin._ep.camera = None
         return twin

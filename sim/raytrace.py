@@ -17,6 +17,7 @@ queries in :mod:`sim.occluder`.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, replace
 
@@ -189,6 +190,11 @@ class Tracer:
         self._beam_memo: tuple | None = None
         self._last_call: tuple | None = None
         self._still: _Still | None = None
+
+    def fork(self) -> "Tracer":
+        """A tracer of the same scene (its geometry and Embree scene shared) that keeps what it
+        reuses between calls (beams, a standing radar's static share) apart from this one's."""
+        return copy.copy(self)
 
     # --- one-way paths ---------------------------------------------------------------------
 
@@ -405,10 +411,13 @@ class Tracer:
             dynamic: occluders that move (pedestrian bodies).
             fixed: the first ``fixed`` scatterers belong to the static scene (wall patches,
                 clutter). While the radar stands still and they stay the same from call to call,
-                their paths and returns are found once and only tested against ``dynamic`` again.
+                their paths and returns are found once and only tested against ``dynamic`` again
+                (the returns are the same; their ``rays`` count what this call cast).
         """
         radar = np.asarray(radar, dtype=np.float64)
         radar_velocity = np.asarray(radar_velocity, dtype=np.float64)
+        if isinstance(fixed, bool) or not isinstance(fixed, (int, np.integer)) or not 0 <= fixed <= len(scatterers):
+            raise ArgumentError("fixed", f"expected a count of scatterers in [0, {len(scatterers)}], got {fixed!r}")
         # two reflections each way reach every labelled class; longer one-way chains would only add
         # weak order-4 ghosts at a high cost
         one_way = min(max(max_order - 1, 0), 2)

@@ -7,6 +7,7 @@ generator; frames do not depend on each other, so any subset can be computed in 
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, replace
 
@@ -264,6 +265,13 @@ class Simulator:
             )
         verts, faces, _ = body_mesh(bodies)
         return Scatterers.concat(parts), Occluder(verts, faces)
+
+    def fork(self) -> "Simulator":
+        """The same simulator with a tracer of its own (:meth:`sim.raytrace.Tracer.fork`): for
+        a copy of an episode that goes on from here independently."""
+        twin = copy.copy(self)
+        twin.tracer = self.tracer.fork()
+        return twin
 
     def frame(self, t: float, rng: np.random.Generator, ego: Ego | None = None) -> RadarFrame:
         """Trace and detect the radar frame at time ``t`` (s); all noise is drawn from ``rng``.

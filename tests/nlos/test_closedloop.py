@@ -258,3 +258,36 @@ def test_closedloop_on_conflict_scenarios_with_conflict_free_drives(tmp_path):
     assert record["no_aeb"]["collision_rate"]["30"] == 1.0 and record["oracle"]["collision_rate"]["30"] == 0.0
     # conflict-free drives are conflict scenarios with the conflict taken out: they need kinds
     assert main(["closedloop", "--policies", "no_aeb", "--speeds", "30", "--conflict-free", "1", "--out", str(tmp_path / "x")]) == 2
+
+
+def test_onsets_of_warnings_and_braking_events_by_hand():
+    from nlos.closedloop import _onsets
+
+    inf = math.inf
+    #              0     1     2      3      4     5      6     7     8     9
+    flags = [False, True, True, False, True, False, False, False, True, True]
+    ttc = np.array([inf, 2.0, 1.5, inf, inf, inf, inf, inf, inf, inf])
+    # every rising edge an onset (1, 4, 8); within one step of 1 a pedestrian is on a collision
+    # course, within one step of 4 or 8 none: two false
+    assert _onsets(flags, ttc, 1, 0.1) == (pytest.approx(0.1), 3, 2)
+    # with a gap of 1 step the onset at 4 continues the event of 1-2 (step 3 off only): events 1 and 8
+    assert _onsets(flags, ttc, 1, 0.1, gap=1) == (pytest.approx(0.1), 2, 1)
+    # with a gap of 3 steps 8 continues 4 too: one event, real
+    assert _onsets(flags, ttc, 1, 0.1, gap=3) == (pytest.approx(0.1), 1, 0)
+    assert _onsets([False] * 3, ttc[:3], 1, 0.1) == (None, 0, 0)
+
+
+def test_the_oracle_holds_its_brake_to_a_stop_on_an_obstructed_child():
+    # a cpnco scenario at 40 km/h on which the oracle used to collide at 26.5 km/h: it braked in
+    # time, released the brake when the falling speed pushed the time to collision past 3 s, and
+    # the driver sped up into the child
+    from nlos.closedloop import _env_config, _seed, run_paired
+
+    cfg = dataclasses.replace(ClosedLoopConfig(), speeds_kmh=(10.0, 20.0, 30.0, 40.0), conflicts=("cpnco", "corner"))
+    env = RadarEnv(families=("t_junction", "cross"), config=_env_config(dataclasses.replace(cfg.env, simulation=FAST), 40.0, False, "cpnco"))
+    got = run_paired(env, _seed(cfg, 3, 2), ("no_aeb", "oracle"), cfg)
+    assert env.scenario.conflict.kind == "cpnco"
+    assert got["no_aeb"].collided and got["no_aeb"].impact_speed * 3.6 > 38  # the driver holds 40 km/h into it
+    oracle = got["oracle"]
+    assert not oracle.collided and oracle.brakings == 1 and oracle.false_brakings == 0
+    assert 1.5 < oracle.brake_true_ttc < 2.0  # it starts braking once stopping takes all the time left

@@ -372,6 +372,12 @@ def test_a_standing_radar_keeps_its_static_share_exactly(b1):
     assert sim.tracer._still is not None  # the later frames came from the kept share
     # the walking bodies hide different static paths from frame to frame
     assert len(static_counts) > 1
+    # a count of static scatterers that the frame does not hold is refused by name
+    radar, _, v = sim.ego.radar_state(6.0)
+    sc, occ = sim.scatterers(6.0, radar)
+    for bad in (-1, len(sc) + 1, 2.0):
+        with pytest.raises(ValueError, match="fixed: expected a count of scatterers"):
+            sim.tracer.returns(radar, v, sc, max_order=3, max_length=reach, dynamic=occ, fixed=bad)
     # a radar moved by a centimetre, or a static scatterer that changed, is traced afresh
     for change in ({"radar_shift": (0.01, 0.0, 0.0)}, {"rcs_scale": 2.0}):
         kept, fresh, _ = both(6.0, **change)
