@@ -41,11 +41,11 @@ def jitter_scene(base: SceneSpec, cfg: JitterConfig, rng: np.random.Generator) -
         if isinstance(lay, TJunction):
             widths = {f: getattr(lay, f) + float(rng.uniform(-cfg.road_width, cfg.road_width))
                       for f in ("road_width", "cross_road_width", "far_road_width")}
-            changes["layout"] = dataclasses.replace(lay, walls=overrides, **widths)
+            changes["layout"] = _fitted_gaps(dataclasses.replace(lay, walls=overrides, **widths))
         else:
             arms = tuple(dataclasses.replace(a, width=a.width + float(rng.uniform(-cfg.road_width, cfg.road_width)))
                          for a in lay.arms)
-            changes["junction"] = dataclasses.replace(lay, walls=overrides, arms=arms)
+            changes["junction"] = _fitted_gaps(dataclasses.replace(lay, walls=overrides, arms=arms))
         used = {lay.wall_material, *(o.material for o in lay.walls.values() if o.material)}
     used |= {w.material for w in base.walls}
     materials = dict(base.materials)
@@ -57,3 +57,19 @@ def jitter_scene(base: SceneSpec, cfg: JitterConfig, rng: np.random.Generator) -
             backscatter_db=m.backscatter_db + float(rng.uniform(-cfg.backscatter_db, cfg.backscatter_db)),
         )
     return dataclasses.replace(base, materials=materials, **changes)
+
+
+def _fitted_gaps(lay):
+    """The jittered layout without the wall gaps (driveways) that no longer fit on their walls:
+    wider roads shorten the walls between them, a lot where arms meet at a narrow angle."""
+    walls = dict(lay.walls)
+    for line in lay.wall_lines():
+        ov = walls.get(line.name)
+        if ov is None or not ov.gaps:
+            continue
+        length = float(np.linalg.norm(np.subtract(line.b, line.a))) - ov.trim_start - ov.trim_end
+        # the meshing's own rule: a gap may end at the wall's end
+        kept = tuple(g for g in ov.gaps if g[1] <= length + 1e-9)
+        if kept != ov.gaps:
+            walls[line.name] = dataclasses.replace(ov, gaps=kept)
+    return dataclasses.replace(lay, walls=walls)

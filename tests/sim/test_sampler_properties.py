@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from sim.actors import Ego, Pedestrian
@@ -124,6 +124,9 @@ def _parked_cars_apart(s) -> None:
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(kind=st.sampled_from(CONFLICT_KINDS), family=st.sampled_from(BUILTIN_FAMILIES), member=st.integers(0, 2**31 - 1),
        seed=st.integers(0, 2**31 - 1), speed=st.sampled_from([0.0, 10.0, 15.0, 20.0, 30.0, 45.0, 60.0]))
+# the jitter's wider roads shortened a wall between two arms of this Y-junction to 10 m, and its
+# driveway at 22.8-26.3 m no longer fitted on it
+@example(kind="cpnco", family="y_junction", member=2071248, seed=1, speed=0.0)
 def test_conflict_scenarios_on_random_members_are_physically_possible(kind, family, member, seed, speed):
     if kind == "cpta":
         speed = min(speed, 20.0)
