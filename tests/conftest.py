@@ -1,10 +1,19 @@
-"""Shared fixtures: the built-in scenes and their tracers (built once per session)."""
+"""Shared fixtures: the built-in scenes and their tracers (built once per session), and the
+property tests' profile."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# The suite draws the same examples on every run, so CI is reproducible; HYPOTHESIS_PROFILE=explore
+# draws new ones on each run, and what it finds becomes an explicit @example.
+settings.register_profile("repeatable", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 from sim.raytrace import Tracer
 from sim.meshing import load_scene
