@@ -302,7 +302,7 @@ class _Drive:
         scenario = env.scenario
         self.kind = scenario.conflict.kind if scenario.conflict is not None else ""
         ego = scenario.ego
-        self.seed = env._ep.seed
+        self.seed = env.episode_seed
         self.route = Route.from_waypoints(np.asarray(ego.waypoints), ego.corner_radius)
         sampler = env.config.sampler
         self.max_brake, self.yield_brake, self.accel_limit = env.config.max_brake, sampler.ego_yield_brake, sampler.ego_accel

@@ -360,6 +360,11 @@ class RadarEnv(gym.Env):
         return obs, self._info(ego_now, accel=0.0, collided_with=-1, impact=0.0, passed=False)
 
     @property
+    def episode_seed(self) -> int | None:
+        """The seed the current episode's noise streams derive from (None before the first reset)."""
+        return None if self._ep is None else self._ep.seed
+
+    @property
     def renders_camera(self) -> bool:
         """Whether the episode's observations hold camera images."""
         return self._ep is not None and self._ep.camera is not None
